@@ -1,0 +1,5 @@
+"""LiCS: Learned-imitation on Cluttered Space, a learned local planner for the BARN Challenge."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"

@@ -1,0 +1,3 @@
+"""Demonstration bags: schema, writer and reader (rosbags)."""
+
+from __future__ import annotations

@@ -1,0 +1,134 @@
+"""Geometry shared by the runtime node, the simulator, the dataset builder and every policy.
+
+The local goal computed here is *the* definition: the ROS node, the trainer's dataset and the benchmark all
+call :func:`local_goal`, so a model sees the same input in training and on the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Tuple
+
+import numpy as np
+
+from lics.types import Path, Pose2D
+
+__all__ = [
+    "GeometryError",
+    "LocalGoal",
+    "clean_ranges",
+    "local_goal",
+    "resample_ranges",
+]
+
+
+class GeometryError(ValueError):
+    """Raised for inputs that cannot be interpreted geometrically (wrong shapes, empty arrays)."""
+
+
+class LocalGoal(Tuple[float, float, float, float, bool]):
+    """``(x, y, unit_x, unit_y, valid)``: the local goal in base_link and its unit direction.
+
+    ``valid`` is False when there was no usable plan; then the unit vector is ``(1, 0)`` (straight ahead) and
+    callers should stop rather than act on it.
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, x: float, y: float, ux: float, uy: float, valid: bool) -> LocalGoal:
+        return tuple.__new__(cls, (x, y, ux, uy, valid))
+
+    @property
+    def x(self) -> float:
+        return self[0]
+
+    @property
+    def y(self) -> float:
+        return self[1]
+
+    @property
+    def unit(self) -> Tuple[float, float]:
+        return (self[2], self[3])
+
+    @property
+    def valid(self) -> bool:
+        return self[4]
+
+    @property
+    def distance(self) -> float:
+        return math.hypot(self[0], self[1])
+
+
+def local_goal(plan: Optional[Path], pose: Pose2D, lookahead: float) -> LocalGoal:
+    """The local goal of the paper: the first plan point at least ``lookahead`` from the robot.
+
+    The plan is transformed into the robot frame; starting from the plan point nearest the robot (so a plan
+    that starts behind the robot is followed forwards, never backwards), ``P_g`` is the first point with
+    ``‖P_i‖ ≥ lookahead``, or the last point when none is that far.
+
+    Args:
+        plan: global plan in the same frame as ``pose`` (odom); ``None`` or empty gives an invalid goal.
+        pose: base_link in that frame.
+        lookahead: L in metres (2 m in simulation, 1 m on the real Jackal).
+
+    Returns:
+        The goal in base_link and its unit vector ``P̂g = P_g / ‖P_g‖``.
+    """
+    if plan is None or len(plan) == 0:
+        return LocalGoal(0.0, 0.0, 1.0, 0.0, False)
+    pts = np.asarray(plan.points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise GeometryError("plan points have shape %s, expected (n, 2)" % (pts.shape,))
+    local = pose.to_local(pts)
+    dist = np.hypot(local[:, 0], local[:, 1])
+    start = int(np.argmin(dist))
+    far = np.nonzero(dist[start:] >= lookahead)[0]
+    idx = start + int(far[0]) if far.size else pts.shape[0] - 1
+    gx, gy = float(local[idx, 0]), float(local[idx, 1])
+    n = math.hypot(gx, gy)
+    if not math.isfinite(n):
+        return LocalGoal(0.0, 0.0, 1.0, 0.0, False)
+    if n < 1e-9:
+        return LocalGoal(gx, gy, 1.0, 0.0, True)
+    return LocalGoal(gx, gy, gx / n, gy / n, True)
+
+
+def clean_ranges(ranges: np.ndarray, range_min: float, range_max: float, fill: float) -> np.ndarray:
+    """Replaces invalid readings (nan, ±inf, below ``range_min``, above ``range_max``) by ``fill``.
+
+    A LiDAR that sees nothing reports ``inf`` (or ``range_max``); both mean "free up to the sensor limit",
+    so they become ``fill`` (usually the clip distance). Returns a new float64 ``(H,)`` array.
+    """
+    r = np.array(ranges, dtype=np.float64).reshape(-1)
+    bad = ~np.isfinite(r) | (r < range_min) | (r > range_max)
+    r[bad] = fill
+    return r
+
+
+def resample_ranges(ranges: np.ndarray, beams: int) -> np.ndarray:
+    """Resamples a scan covering the same field of view to ``beams`` beams.
+
+    Each output beam takes the *minimum* of the input beams that fall in its angular bin (a conservative
+    choice: an obstacle seen by any input beam is kept), so 1081 → 720 never hides a thin cylinder. When
+    upsampling, the nearest input beam is used. Input must already be cleaned (finite).
+
+    Args:
+        ranges: ``(H_in,)`` finite ranges.
+        beams: H_out.
+
+    Returns:
+        ``(H_out,)`` float64.
+    """
+    r = np.asarray(ranges, dtype=np.float64).reshape(-1)
+    n = r.shape[0]
+    if n == 0 or beams <= 0:
+        raise GeometryError("cannot resample %d beams to %d" % (n, beams))
+    if n == beams:
+        return r.copy()
+    if n < beams:
+        idx = np.rint(np.linspace(0.0, n - 1, beams)).astype(np.int64)
+        return r[idx]
+    # Bin edges over input beam positions; every input beam lands in exactly one output bin.
+    edges = np.linspace(0.0, n, beams + 1)
+    starts = np.floor(edges[:-1]).astype(np.int64)
+    return np.minimum.reduceat(r, starts)
