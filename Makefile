@@ -58,10 +58,10 @@ test: setup
 	@$(RUNENV) $(PY) tools/run_tests.py --workspace $(WS)
 
 demo: setup
-	@$(RUNENV) tools/demo.sh
+	@$(RUNENV) bash tools/demo.sh
 
 bench: setup
-	@$(RUNENV) tools/bench.sh
+	@$(RUNENV) bash tools/bench.sh
 
 clean:
 	rm -rf build

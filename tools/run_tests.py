@@ -20,9 +20,27 @@ from typing import List, Tuple
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _run(cmd: List[str], cwd: str = ROOT, env: dict = None) -> int:
-    print("$ " + " ".join(cmd), flush=True)
-    return subprocess.call(cmd, cwd=cwd, env=env)
+def _run(cmd: List[str], cwd: str = ROOT, env: dict = None, log: str = None) -> int:
+    print("$ " + " ".join(cmd) + ("  > " + log if log else ""), flush=True)
+    if log is None:
+        return subprocess.call(cmd, cwd=cwd, env=env)
+    with open(log, "w") as out:
+        return subprocess.call(cmd, cwd=cwd, env=env, stdout=out, stderr=subprocess.STDOUT)
+
+
+def _failures(paths: List[str]) -> List[str]:
+    names = []
+    for path in paths:
+        try:
+            root = ET.parse(path).getroot()
+        except ET.ParseError:
+            continue
+        for case in root.iter("testcase"):
+            bad = case.find("failure") if case.find("failure") is not None else case.find("error")
+            if bad is not None:
+                msg = (bad.get("message") or bad.text or "").strip().splitlines()
+                names.append("%s.%s: %s" % (case.get("classname"), case.get("name"), msg[0] if msg else ""))
+    return names
 
 
 def _junit_counts(paths: List[str]) -> Tuple[int, int]:
@@ -55,6 +73,7 @@ def main() -> int:
     parser.add_argument("--skip-ros", action="store_true", help="run only ruff and pytest")
     parser.add_argument("pytest_args", nargs="*", help="extra pytest arguments")
     args = parser.parse_args()
+    args.workspace = os.path.abspath(args.workspace)
 
     results = []  # (suite, passed, failed)
     env = dict(os.environ)
@@ -85,7 +104,8 @@ def main() -> int:
         results_dir = os.path.join(args.workspace, "build", "test_results")
         shutil.rmtree(results_dir, ignore_errors=True)
         env["PWD"] = args.workspace  # catkin_make takes its base path from $PWD
-        rc = _run(["catkin_make", "run_tests", "-j1"], cwd=args.workspace, env=env)
+        log = os.path.join(ROOT, "build", "run_tests.log")
+        rc = _run(["catkin_make", "run_tests", "-j1"], cwd=args.workspace, env=env, log=log)
         gtest = glob.glob(os.path.join(results_dir, "lics", "gtest-*.xml"))
         rtest = glob.glob(os.path.join(results_dir, "lics", "rostest-*.xml"))
         for name, files in (("gtest", gtest), ("rostest", rtest)):
@@ -95,8 +115,14 @@ def main() -> int:
                 continue
             p, f = _junit_counts(files)
             results.append((name, p, f))
+            for line in _failures(files):
+                print("FAILED %s %s" % (name, line))
         if rc != 0 and not any(f for _, _, f in results):
             results.append(("catkin_make run_tests", 0, 1))
+        if rc != 0 or any(f for n, _, f in results if n in ("gtest", "rostest")):
+            with open(log) as fh:
+                print("".join(fh.readlines()[-60:]))
+            print("full log: %s" % log)
 
     print("")
     for name, p, f in results:
