@@ -50,3 +50,23 @@ def test_resample_1081_to_720_keeps_thin_obstacle():
     assert out.shape == (720,)
     assert out.min() == pytest.approx(0.7)
     assert np.count_nonzero(out < 5.0) == 1
+
+
+def test_local_goal_sparse_plan_interpolates_ahead_not_behind():
+    # Plan points every 3 m; the robot sits between two of them. The goal is 2 m ahead ON the plan.
+    plan = Path(np.array([[0.0, 0.0], [3.0, 0.0], [6.0, 0.0]]))
+    lg = local_goal(plan, Pose2D(1.5, 0.0, 0.0), 2.0)
+    assert (lg.x, lg.y) == pytest.approx((2.0, 0.0))
+
+
+def test_local_goal_off_plan_robot_gets_point_on_circle():
+    plan = Path(np.array([[x, 1.0] for x in np.arange(0.0, 10.01, 0.05)]))
+    lg = local_goal(plan, Pose2D(0.0, 0.0, 0.0), 2.0)
+    assert lg.distance == pytest.approx(2.0, abs=1e-6)
+    assert lg.y == pytest.approx(1.0)
+    assert lg.x == pytest.approx(math.sqrt(3.0), abs=1e-6)
+
+
+def test_local_goal_nan_plan_is_invalid():
+    plan = Path(np.array([[0.0, 0.0], [np.nan, 1.0]]))
+    assert not local_goal(plan, Pose2D(), 2.0).valid

@@ -62,9 +62,10 @@ class LocalGoal(Tuple[float, float, float, float, bool]):
 def local_goal(plan: Optional[Path], pose: Pose2D, lookahead: float) -> LocalGoal:
     """The local goal of the paper: the first plan point at least ``lookahead`` from the robot.
 
-    The plan is transformed into the robot frame; starting from the plan point nearest the robot (so a plan
-    that starts behind the robot is followed forwards, never backwards), ``P_g`` is the first point with
-    ``‖P_i‖ ≥ lookahead``, or the last point when none is that far.
+    The plan is transformed into the robot frame; walking forwards from the robot's projection onto the
+    nearest plan segment (so a plan that starts behind the robot is followed forwards, never backwards),
+    ``P_g`` is the first point of the polyline with ``‖P_g‖ = lookahead`` (interpolated inside a segment, so
+    sparse and dense plans agree), or the last plan point when the plan ends closer than that.
 
     Args:
         plan: global plan in the same frame as ``pose`` (odom); ``None`` or empty gives an invalid goal.
@@ -79,18 +80,50 @@ def local_goal(plan: Optional[Path], pose: Pose2D, lookahead: float) -> LocalGoa
     pts = np.asarray(plan.points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise GeometryError("plan points have shape %s, expected (n, 2)" % (pts.shape,))
-    local = pose.to_local(pts)
-    dist = np.hypot(local[:, 0], local[:, 1])
-    start = int(np.argmin(dist))
-    far = np.nonzero(dist[start:] >= lookahead)[0]
-    idx = start + int(far[0]) if far.size else pts.shape[0] - 1
-    gx, gy = float(local[idx, 0]), float(local[idx, 1])
-    n = math.hypot(gx, gy)
-    if not math.isfinite(n):
+    if not np.all(np.isfinite(pts)):
         return LocalGoal(0.0, 0.0, 1.0, 0.0, False)
+    local = pose.to_local(pts)
+    gx, gy = _lookahead_point(local, lookahead)
+    n = math.hypot(gx, gy)
     if n < 1e-9:
         return LocalGoal(gx, gy, 1.0, 0.0, True)
     return LocalGoal(gx, gy, gx / n, gy / n, True)
+
+
+def _lookahead_point(local: np.ndarray, lookahead: float) -> Tuple[float, float]:
+    """First point at distance >= ``lookahead`` along the polyline ``local`` (robot at the origin).
+
+    The walk starts at the robot's projection onto the nearest segment, so the part of the plan behind the robot
+    is ignored, and crossings are interpolated inside segments, so a sparse plan (e.g. 0.15 m grid cells) gives
+    the same goal as a dense one. Falls back to the last point when the plan ends inside the circle.
+    """
+    if local.shape[0] == 1:
+        return float(local[0, 0]), float(local[0, 1])
+    a = local[:-1]
+    d = local[1:] - a
+    seg_len2 = np.einsum("ij,ij->i", d, d)
+    t = np.clip(-np.einsum("ij,ij->i", a, d) / np.maximum(seg_len2, 1e-18), 0.0, 1.0)
+    proj = a + t[:, None] * d
+    i = int(np.argmin(np.einsum("ij,ij->i", proj, proj)))
+    # Segments from the projection onwards: [proj_i -> p_{i+1}], [p_{i+1} -> p_{i+2}], ...
+    starts = np.vstack([proj[i : i + 1], local[i + 1 : -1]])
+    ends = local[i + 1 :]
+    far = np.nonzero(np.hypot(ends[:, 0], ends[:, 1]) >= lookahead)[0]
+    if far.size == 0:
+        return float(local[-1, 0]), float(local[-1, 1])
+    k = int(far[0])
+    p, q = starts[k], ends[k]
+    if math.hypot(p[0], p[1]) >= lookahead:  # the projection itself is already beyond L
+        return float(p[0]), float(p[1])
+    # Solve |p + s (q - p)| = L for the s in [0, 1] where the segment leaves the circle.
+    dq = q - p
+    qa = float(dq @ dq)
+    qb = 2.0 * float(p @ dq)
+    qc = float(p @ p) - lookahead * lookahead
+    disc = max(0.0, qb * qb - 4.0 * qa * qc)
+    s = (-qb + math.sqrt(disc)) / (2.0 * qa) if qa > 0 else 1.0
+    s = min(1.0, max(0.0, s))
+    return float(p[0] + s * dq[0]), float(p[1] + s * dq[1])
 
 
 def clean_ranges(ranges: np.ndarray, range_min: float, range_max: float, fill: float) -> np.ndarray:

@@ -1,0 +1,97 @@
+"""``lics perf``: micro-benchmarks of every component, merged into one JSON object.
+
+Each of ``lics.sim.perf``, ``lics.planning.perf``, ``lics.experts.perf``, ``lics.learning.perf`` and
+``lics.ros.perf`` that can be imported contributes the dict its ``measure(quick)`` returns; a module that is
+missing (ImportError) is skipped, one whose benchmark fails adds ``"<module>_error"`` instead of aborting.
+The machine (CPU model, core count, Python and numpy versions) is recorded with the numbers.
+
+Example::
+
+    lics perf --json            # about 5 s per component
+    lics perf --json --quick    # about 1 s per component (smoke test)
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import platform
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+__all__ = ["PERF_MODULES", "add_arguments", "cpu_name", "measure_all", "run"]
+
+PERF_MODULES = ["lics.sim.perf", "lics.planning.perf", "lics.experts.perf", "lics.learning.perf", "lics.ros.perf"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions (smoke test)")
+    parser.add_argument("--only", action="append", help="run only this perf module (repeatable), e.g. lics.sim.perf")
+    parser.add_argument("--out", help="also write the JSON object to this file")
+
+
+def cpu_name() -> str:
+    """The CPU model from ``/proc/cpuinfo`` (Linux), else :func:`platform.processor`."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def measure_all(quick: bool = False, modules: Optional[List[str]] = None) -> Dict[str, Any]:
+    """Runs every importable perf module and merges their results with the machine description."""
+    import numpy as np
+
+    out: Dict[str, Any] = {
+        "cpu": cpu_name(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "quick": bool(quick),
+    }
+    ran: List[str] = []
+    for name in modules or PERF_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            continue
+        if not hasattr(mod, "measure"):
+            continue
+        t = time.perf_counter()
+        try:
+            res = mod.measure(quick)
+        except Exception as exc:  # one broken benchmark must not hide the others
+            out["%s_error" % name] = "%s: %s" % (type(exc).__name__, exc)
+            continue
+        out.update(res)
+        out["%s_wall_s" % name.split(".")[1]] = round(time.perf_counter() - t, 2)
+        ran.append(name)
+    out["modules"] = ran
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    res = measure_all(args.quick, args.only)
+    text = json.dumps(res, sort_keys=False)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
+    if args.json:
+        print(text)
+    else:
+        width = max(len(k) for k in res)
+        for k, v in res.items():
+            print("%-*s  %s" % (width, k, v))
+    return 0 if not any(k.endswith("_error") for k in res) else 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run(argparse.Namespace(json=True, quick=True, only=None, out=None)))

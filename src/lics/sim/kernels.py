@@ -1,0 +1,274 @@
+"""numba kernels of the simulator: LiDAR ray casting, footprint collision, arc integration with sub-steps.
+
+All geometry is exact: ray–circle and ray–segment intersection for the LiDAR, rectangle–circle and
+rectangle–segment overlap for the footprint. The kernels are compiled once (``cache=True`` keeps the machine
+code in ``__pycache__``) and take plain float64 arrays, so they carry no Python objects.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["add_range_noise", "cast_rays", "footprint_hit", "integrate"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True, fastmath=False, nogil=True)
+def cast_rays(ox, oy, heading, cos_a, sin_a, angle_min, angle_inc, cyl, radius, walls, range_min, range_max, out):
+    """Exact ranges of a planar LiDAR against circles and segments.
+
+    Args:
+        ox, oy, heading: laser origin and heading in the world frame (m, rad).
+        cos_a, sin_a: ``(H,)`` cos / sin of the beam angles in the laser frame.
+        angle_min, angle_inc: beam ``k`` has angle ``angle_min + k * angle_inc`` (rad).
+        cyl: ``(n, 2)`` circle centres, world frame; ``radius`` their radius (m).
+        walls: ``(m, 4)`` segments ``x0, y0, x1, y1``, world frame.
+        range_min, range_max: a return closer than ``range_min`` is not seen (the ray starts there) and
+            one farther than ``range_max`` is no return.
+        out: ``(H,)`` written with the nearest range per beam, ``inf`` for no return.
+
+    Each circle only visits the beams inside its angular extent ``atan2 ± asin(r / d)`` (angular culling), so
+    the cost is O(n + beams actually touched) instead of O(n · H).
+    """
+    h = out.shape[0]
+    for k in range(h):
+        out[k] = np.inf
+    ch = math.cos(heading)
+    sh = math.sin(heading)
+    r2 = radius * radius
+    span = angle_inc * (h - 1)
+    for i in range(cyl.shape[0]):
+        dx = cyl[i, 0] - ox
+        dy = cyl[i, 1] - oy
+        # centre in the laser frame
+        px = ch * dx + sh * dy
+        py = -sh * dx + ch * dy
+        d2 = px * px + py * py
+        if d2 <= r2:
+            continue  # origin inside the circle: no sensible return (the robot has collided)
+        d = math.sqrt(d2)
+        if d - radius > range_max:
+            continue
+        half = math.asin(radius / d)
+        rel = math.atan2(py, px) - angle_min  # angle of the centre above the first beam
+        rel = rel - _TWO_PI * math.floor(rel / _TWO_PI)  # [0, 2pi)
+        for wrap in range(-1, 2):
+            lo = rel - half + wrap * _TWO_PI
+            hi = rel + half + wrap * _TWO_PI
+            if hi < 0.0 or lo > span:
+                continue
+            k0 = int(math.ceil(lo / angle_inc))
+            k1 = int(math.floor(hi / angle_inc))
+            if k0 < 0:
+                k0 = 0
+            if k1 > h - 1:
+                k1 = h - 1
+            for k in range(k0, k1 + 1):
+                b = px * cos_a[k] + py * sin_a[k]
+                perp2 = d2 - b * b
+                if perp2 > r2:
+                    continue
+                t = b - math.sqrt(r2 - perp2)
+                if t >= range_min and t <= range_max and t < out[k]:
+                    out[k] = t
+    for j in range(walls.shape[0]):
+        # segment endpoints in the laser frame
+        ax = walls[j, 0] - ox
+        ay = walls[j, 1] - oy
+        bx = walls[j, 2] - ox
+        by = walls[j, 3] - oy
+        x0 = ch * ax + sh * ay
+        y0 = -sh * ax + ch * ay
+        x1 = ch * bx + sh * by
+        y1 = -sh * bx + ch * by
+        ex = x1 - x0
+        ey = y1 - y0
+        for k in range(h):
+            cx = cos_a[k]
+            sx = sin_a[k]
+            den = cx * ey - sx * ex
+            if den == 0.0:
+                continue
+            t = (x0 * ey - y0 * ex) / den  # distance along the beam
+            u = (x0 * sx - y0 * cx) / den  # parameter along the segment
+            if u < 0.0 or u > 1.0:
+                continue
+            if t >= range_min and t <= range_max and t < out[k]:
+                out[k] = t
+
+
+@njit(cache=True, nogil=True)
+def add_range_noise(ranges, noise, sigma, range_min, range_max, no_return, out):
+    """``out = clip(ranges + sigma * noise, range_min, range_max)`` for returns; ``no_return`` where ``inf``."""
+    for k in range(ranges.shape[0]):
+        r = ranges[k]
+        if r == np.inf:
+            out[k] = no_return
+        else:
+            r = r + sigma * noise[k]
+            out[k] = min(max(r, range_min), range_max)
+
+
+@njit(cache=True, nogil=True)
+def _segment_box_overlap(x0, y0, x1, y1, hl, hw):
+    """True when the segment (box frame) intersects the box ``|x| <= hl, |y| <= hw`` (Liang–Barsky)."""
+    t0 = 0.0
+    t1 = 1.0
+    dx = x1 - x0
+    dy = y1 - y0
+    ps = (-dx, dx, -dy, dy)
+    qs = (x0 + hl, hl - x0, y0 + hw, hw - y0)
+    for i in range(4):
+        p = ps[i]
+        q = qs[i]
+        if p == 0.0:
+            if q < 0.0:
+                return False
+        else:
+            r = q / p
+            if p < 0.0:
+                if r > t1:
+                    return False
+                if r > t0:
+                    t0 = r
+            else:
+                if r < t0:
+                    return False
+                if r < t1:
+                    t1 = r
+    return True
+
+
+@njit(cache=True, nogil=True)
+def footprint_hit(x, y, yaw, hl, hw, cyl, radius, walls, contact):
+    """First obstacle overlapping the rectangle ``2hl × 2hw`` centred at ``(x, y)`` with heading ``yaw``.
+
+    Returns the obstacle index (circles ``0..n-1``, then segments ``n..n+m-1``) or ``-1``; on a hit ``contact``
+    ``(2,)`` receives the world-frame point of the footprint nearest the obstacle.
+    """
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    reach = math.sqrt(hl * hl + hw * hw) + radius
+    r2 = radius * radius
+    for i in range(cyl.shape[0]):
+        dx = cyl[i, 0] - x
+        dy = cyl[i, 1] - y
+        if dx > reach or dx < -reach or dy > reach or dy < -reach:
+            continue
+        lx = c * dx + s * dy
+        ly = -s * dx + c * dy
+        qx = min(max(lx, -hl), hl)
+        qy = min(max(ly, -hw), hw)
+        ex = lx - qx
+        ey = ly - qy
+        if ex * ex + ey * ey <= r2:
+            contact[0] = x + c * qx - s * qy
+            contact[1] = y + s * qx + c * qy
+            return i
+    n = cyl.shape[0]
+    for j in range(walls.shape[0]):
+        ax = walls[j, 0] - x
+        ay = walls[j, 1] - y
+        bx = walls[j, 2] - x
+        by = walls[j, 3] - y
+        x0 = c * ax + s * ay
+        y0 = -s * ax + c * ay
+        x1 = c * bx + s * by
+        y1 = -s * bx + c * by
+        if _segment_box_overlap(x0, y0, x1, y1, hl, hw):
+            # contact: the segment point nearest the robot centre, clamped into the box
+            ex = x1 - x0
+            ey = y1 - y0
+            ll = ex * ex + ey * ey
+            u = 0.0 if ll == 0.0 else min(max(-(x0 * ex + y0 * ey) / ll, 0.0), 1.0)
+            qx = min(max(x0 + u * ex, -hl), hl)
+            qy = min(max(y0 + u * ey, -hw), hw)
+            contact[0] = x + c * qx - s * qy
+            contact[1] = y + s * qx + c * qy
+            return n + j
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _arc(x, y, yaw, v, w, h):
+    """Exact unicycle motion for time ``h`` at constant ``(v, w)``."""
+    if abs(w) < 1e-9:
+        return x + v * h * math.cos(yaw), y + v * h * math.sin(yaw), yaw
+    yaw1 = yaw + w * h
+    rr = v / w
+    return x + rr * (math.sin(yaw1) - math.sin(yaw)), y - rr * (math.cos(yaw1) - math.cos(yaw)), yaw1
+
+
+@njit(cache=True, nogil=True)
+def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
+    """Advances ``state`` = ``[x, y, yaw, v, w]`` by ``dt`` under command ``(vc, wc)`` with collision checks.
+
+    Args:
+        state: ``(5,)`` updated in place (world frame; v, w are the actual velocities).
+        vc, wc: commanded velocities, already clipped to the speed limits.
+        dt: duration, s.
+        lim: ``(4,)`` ``[max_acc_v, max_acc_w, physics_dt, max_move]``: accelerations (m/s², rad/s²), the
+            largest physics sub-step (s) and the largest motion of any footprint point per sub-step (m).
+        hl, hw: half length / half width of the footprint, m.
+        cyl, radius, walls: obstacles (see :func:`footprint_hit`).
+        contact: ``(2,)`` receives the contact point on a collision.
+
+    Returns:
+        The index of the obstacle hit (the robot is left touching it, at rest) or ``-1``.
+
+    The number of sub-steps bounds the motion of every footprint point by ``max_move`` between two checks, so
+    a 0.15 m cylinder can never be jumped over; the exact time of first contact inside the colliding sub-step
+    is found by bisection (to < 0.1 mm).
+    """
+    x, y, yaw, v, w = state[0], state[1], state[2], state[3], state[4]
+    acc_v, acc_w, phys_dt, max_move = lim[0], lim[1], lim[2], lim[3]
+    corner = math.sqrt(hl * hl + hw * hw)
+    vmax = max(abs(v), abs(vc))
+    wmax = max(abs(w), abs(wc))
+    n = int(math.ceil(dt / phys_dt))
+    n_move = int(math.ceil((vmax + wmax * corner) * dt / max_move))
+    if n_move > n:
+        n = n_move
+    if n < 1:
+        n = 1
+    h = dt / n
+    dv_max = acc_v * h
+    dw_max = acc_w * h
+    for _ in range(n):
+        v = v + min(max(vc - v, -dv_max), dv_max)
+        w = w + min(max(wc - w, -dw_max), dw_max)
+        nx, ny, nyaw = _arc(x, y, yaw, v, w, h)
+        hit = footprint_hit(nx, ny, nyaw, hl, hw, cyl, radius, walls, contact)
+        if hit >= 0:
+            lo = 0.0
+            hi = 1.0
+            step_len = (abs(v) + abs(w) * corner) * h
+            while (hi - lo) * step_len > 1e-4:
+                mid = 0.5 * (lo + hi)
+                mx, my, myaw = _arc(x, y, yaw, v, w, h * mid)
+                if footprint_hit(mx, my, myaw, hl, hw, cyl, radius, walls, contact) >= 0:
+                    hi = mid
+                else:
+                    lo = mid
+            x, y, yaw = _arc(x, y, yaw, v, w, h * hi)
+            hit = footprint_hit(x, y, yaw, hl, hw, cyl, radius, walls, contact)
+            if hit < 0:  # numerical corner case: keep the sub-step end, which did collide
+                x, y, yaw = nx, ny, nyaw
+                hit = footprint_hit(x, y, yaw, hl, hw, cyl, radius, walls, contact)
+            state[0] = x
+            state[1] = y
+            state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
+            state[3] = 0.0
+            state[4] = 0.0
+            return hit
+        x, y, yaw = nx, ny, nyaw
+    state[0] = x
+    state[1] = y
+    state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
+    state[3] = v
+    state[4] = w
+    return -1

@@ -1,0 +1,75 @@
+"""Micro-benchmarks of the simulator for ``lics perf``: scan latency and closed-loop real-time factor.
+
+- ``scan_us_p50``: median wall time of one 720-beam :meth:`Simulator.scan` (ray casting + noise + the ``Scan``
+  value) from the BARN spawn pose of a BARN-method world, µs.
+- ``sim_realtime_factor``: simulated seconds per wall second of complete :func:`lics.barn.run_trial` runs, one
+  process, 20 Hz control, a scan every step, the trivial ``goal`` policy and the static plan, summed over
+  several worlds (trial set-up included).
+
+Worlds come from :func:`lics.world.generate_world` (seeds 0, 1, …), so the numbers need no BARN folder. numba
+kernels are compiled (or loaded from the cache) and warmed before anything is timed.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Dict
+
+import numpy as np
+
+__all__ = ["measure"]
+
+
+def measure(quick: bool = False) -> Dict[str, float]:
+    """Runs the benchmarks; ``quick`` uses fewer repetitions (about 1 s instead of about 5 s)."""
+    from lics.barn import TrialConfig, run_trial
+    from lics.planning.base import StaticPlanner
+    from lics.policies import GoalSeeker
+    from lics.sim import Simulator
+    from lics.types import Action
+    from lics.world import generate_world
+
+    t0 = time.perf_counter()
+    world = generate_world(0)
+    sim = Simulator(world, seed=0)
+    sim.scan()
+    sim.step(Action(0.5, 0.5), 0.05)
+    warm_s = time.perf_counter() - t0
+
+    sim.reset(sim.pose_world.__class__(-2.25, 3.0, 1.57))
+    reps = 500 if quick else 3000
+    times = np.empty(reps)
+    for i in range(reps):
+        t = time.perf_counter()
+        sim.scan()
+        times[i] = time.perf_counter() - t
+    scan_us = float(np.median(times) * 1e6)
+    ray_times = np.empty(reps)
+    for i in range(reps):
+        t = time.perf_counter()
+        sim.ranges()
+        ray_times[i] = time.perf_counter() - t
+
+    n_worlds = 4 if quick else 16
+    worlds = [generate_world(s) for s in range(n_worlds)]
+    cfg = TrialConfig(max_v=1.0, max_w=3.14)
+    run_trial(worlds[0], GoalSeeker(max_v=1.0, max_w=3.14), StaticPlanner(), cfg)  # warm the Python paths
+    sim_s = 0.0
+    steps = 0
+    t = time.perf_counter()
+    for w in worlds:
+        r = run_trial(w, GoalSeeker(max_v=1.0, max_w=3.14), StaticPlanner(), cfg)
+        sim_s += r.steps / cfg.control_rate
+        steps += r.steps
+    wall = time.perf_counter() - t
+    return {
+        "scan_us_p50": round(scan_us, 2),
+        "scan_raycast_us_p50": round(float(np.median(ray_times) * 1e6), 2),
+        "scan_beams": int(sim.config.scan.beams),
+        "scan_cylinders": int(world.cylinders.shape[0]),
+        "sim_realtime_factor": round(sim_s / wall, 1),
+        "sim_step_us": round(wall / max(steps, 1) * 1e6, 2),
+        "sim_trials": len(worlds),
+        "sim_seconds": round(sim_s, 2),
+        "sim_warmup_s": round(warm_s, 3),
+    }

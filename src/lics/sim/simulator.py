@@ -1,0 +1,259 @@
+"""The simulator: a Jackal rectangle with unicycle kinematics and a planar LiDAR in a static BARN world.
+
+Frames: the simulator state is in the BARN world frame; :meth:`Simulator.odometry` reports ``odom``, the world
+frame translated so the reset pose is the origin (same axes, as the BARN Jackal's EKF that takes yaw from the
+IMU). With the default odometry (no drift) the odom pose is the world pose minus the spawn position, exactly.
+
+No-return beams: a beam that hits nothing within ``range_max`` reads ``inf`` (as the Hokuyo driver and the
+BARN Gazebo plugin report it); set ``SimConfig.report_inf=False`` to get ``range_max`` instead. Consumers must
+handle both (:func:`lics.geometry.clean_ranges` does). Obstacles closer than ``range_min`` to the laser are not
+seen (the ray starts at ``range_min``, as in Gazebo); a robot that close to a cylinder has collided anyway.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional, Tuple
+
+import numpy as np
+
+from lics.sim.kernels import add_range_noise, cast_rays, footprint_hit, integrate
+from lics.types import Action, Pose2D, Scan, ScanSpec, wrap_angle
+from lics.world import BARN_START_WORLD, World
+
+__all__ = ["JACKAL_LENGTH", "JACKAL_WIDTH", "SimConfig", "SimError", "Simulator"]
+
+JACKAL_LENGTH = 0.508  # m, bumper to bumper
+JACKAL_WIDTH = 0.430  # m, wheels included
+
+
+class SimError(ValueError):
+    """Invalid simulator configuration or input (non-finite command, bad dt)."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Parameters of the simulator (defaults: the BARN Jackal).
+
+    Attributes:
+        length, width: footprint rectangle centred on base_link, m.
+        max_v, max_w: velocity limits applied to every command, m/s and rad/s.
+        max_acc_v, max_acc_w: acceleration limits, m/s² and rad/s².
+        physics_dt: largest physics sub-step, s.
+        max_move: largest motion of any footprint point between two collision checks, m.
+        scan: the LiDAR geometry (beams, field of view, range limits, mount on base_link).
+        scan_noise: σ of the Gaussian range noise, m (0 disables it).
+        report_inf: no-return beams read ``inf`` (True, like the real driver) or ``range_max`` (False).
+        odom_noise_v: σ of the relative error of the odometry's travelled distance per step (0 = exact).
+        odom_noise_w: σ of the relative error of the odometry's rotation per step (0 = exact).
+    """
+
+    length: float = JACKAL_LENGTH
+    width: float = JACKAL_WIDTH
+    max_v: float = 2.0
+    max_w: float = 4.0
+    max_acc_v: float = 20.0
+    max_acc_w: float = 25.0
+    physics_dt: float = 0.01
+    max_move: float = 0.015
+    scan: ScanSpec = field(default_factory=ScanSpec)
+    scan_noise: float = 0.001
+    report_inf: bool = True
+    odom_noise_v: float = 0.0
+    odom_noise_w: float = 0.0
+
+    def check(self) -> None:
+        """Raises :class:`SimError` naming the first inconsistent value."""
+        positive = ("length", "width", "max_v", "max_w", "max_acc_v", "max_acc_w", "physics_dt", "max_move")
+        for name in positive:
+            val = getattr(self, name)
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise SimError("SimConfig.%s=%r must be a positive finite number" % (name, val))
+        for name in ("scan_noise", "odom_noise_v", "odom_noise_w"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val >= 0):
+                raise SimError("SimConfig.%s=%r must be >= 0" % (name, val))
+        s = self.scan
+        if s.beams < 1:
+            raise SimError("SimConfig.scan.beams=%r must be >= 1" % (s.beams,))
+        if s.beams > 1 and not (s.angle_max > s.angle_min):
+            raise SimError("scan angle_max %r must exceed angle_min %r" % (s.angle_max, s.angle_min))
+        if s.angle_max - s.angle_min > 2 * math.pi + 1e-9:
+            raise SimError("scan field of view %g rad exceeds 2 pi" % (s.angle_max - s.angle_min))
+        if not (0 <= s.range_min < s.range_max and math.isfinite(s.range_max)):
+            raise SimError("scan range [%r, %r] must satisfy 0 <= min < max < inf" % (s.range_min, s.range_max))
+
+
+class Simulator:
+    """A Jackal in a static world: ``reset``, then alternate ``step`` (commands) and ``scan`` / ``odometry``.
+
+    Args:
+        world: the obstacles (world frame).
+        config: simulator parameters (checked here).
+        seed: seed of the noise generator (scan noise and odometry drift).
+    """
+
+    def __init__(self, world: World, config: Optional[SimConfig] = None, seed: int = 0) -> None:
+        self.config = config or SimConfig()
+        self.config.check()
+        self.world = world
+        self._cyl = np.ascontiguousarray(world.cylinders, dtype=np.float64).reshape(-1, 2)
+        self._walls = np.ascontiguousarray(world.walls, dtype=np.float64).reshape(-1, 4)
+        self._radius = float(world.radius)
+        spec = self.config.scan
+        self._angles = spec.angles() if spec.beams > 1 else np.array([spec.angle_min])
+        self._inc = spec.angle_increment if spec.beams > 1 else 1.0
+        self._cos = np.cos(self._angles)
+        self._sin = np.sin(self._angles)
+        self._ranges = np.empty(spec.beams, dtype=np.float64)
+        self._zeros = np.zeros(spec.beams, dtype=np.float64)
+        self._no_return = math.inf if self.config.report_inf else float(spec.range_max)
+        self._lim = np.array(
+            [self.config.max_acc_v, self.config.max_acc_w, self.config.physics_dt, self.config.max_move]
+        )
+        self._hl = 0.5 * self.config.length
+        self._hw = 0.5 * self.config.width
+        self._contact = np.zeros(2)
+        self._state = np.zeros(5)
+        self._rng = np.random.default_rng(seed)
+        self._origin = (0.0, 0.0)
+        self._odom = Pose2D()
+        self._odom_vel = Action()
+        self.time = 0.0
+        self.collided = False
+        self.collision_point: Optional[np.ndarray] = None
+        self.collision_index = -1
+        self.reset(Pose2D(*BARN_START_WORLD))
+
+    # ------------------------------------------------------------------------------------------------
+    def reset(self, pose_world: Pose2D, seed: Optional[int] = None) -> bool:
+        """Places the robot at rest at ``pose_world`` and makes it the odom origin; clears time and collision.
+
+        Returns:
+            True when the footprint already overlaps an obstacle there (the state is then collided).
+        """
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        if not all(math.isfinite(v) for v in (pose_world.x, pose_world.y, pose_world.yaw)):
+            raise SimError("reset pose %s is not finite" % (pose_world,))
+        self._state[:] = (pose_world.x, pose_world.y, wrap_angle(pose_world.yaw), 0.0, 0.0)
+        self._origin = (pose_world.x, pose_world.y)
+        self._odom = Pose2D(0.0, 0.0, wrap_angle(pose_world.yaw))
+        self._odom_vel = Action()
+        self.time = 0.0
+        self.collided = False
+        self.collision_point = None
+        self.collision_index = -1
+        hit = footprint_hit(
+            self._state[0], self._state[1], self._state[2], self._hl, self._hw,
+            self._cyl, self._radius, self._walls, self._contact,
+        )  # fmt: skip
+        if hit >= 0:
+            self._mark_collision(hit)
+        return self.collided
+
+    def _mark_collision(self, hit: int) -> None:
+        self.collided = True
+        self.collision_index = int(hit)
+        self.collision_point = self._contact.copy()
+
+    # ------------------------------------------------------------------------------------------------
+    @property
+    def pose_world(self) -> Pose2D:
+        """base_link in the world frame."""
+        s = self._state
+        return Pose2D(float(s[0]), float(s[1]), float(s[2]))
+
+    @property
+    def velocity(self) -> Action:
+        """The true current ``(v, w)``."""
+        return Action(float(self._state[3]), float(self._state[4]))
+
+    def step(self, cmd: Action, dt: float) -> bool:
+        """Applies ``cmd`` for ``dt`` seconds (speed and acceleration limits, sub-stepped collision checks).
+
+        A non-finite command component is treated as 0 (the robot's base controller ignores garbage).
+        After a collision the robot stays where it touched the obstacle; time still advances.
+
+        Returns:
+            True when the robot is in collision (now or earlier).
+        """
+        if not (dt > 0 and math.isfinite(dt)):
+            raise SimError("step dt=%r must be a positive finite duration in s" % (dt,))
+        cfg = self.config
+        v = float(cmd.v) if math.isfinite(cmd.v) else 0.0
+        w = float(cmd.w) if math.isfinite(cmd.w) else 0.0
+        v = min(max(v, -cfg.max_v), cfg.max_v)
+        w = min(max(w, -cfg.max_w), cfg.max_w)
+        self.time += dt
+        if self.collided:
+            self._odom_vel = Action()
+            return True
+        s = self._state
+        x0, y0, yaw0 = float(s[0]), float(s[1]), float(s[2])
+        hit = integrate(s, v, w, dt, self._lim, self._hl, self._hw, self._cyl, self._radius, self._walls, self._contact)
+        if hit >= 0:
+            self._mark_collision(hit)
+        self._update_odometry(x0, y0, yaw0, dt)
+        return self.collided
+
+    def _update_odometry(self, x0: float, y0: float, yaw0: float, dt: float) -> None:
+        s = self._state
+        cfg = self.config
+        if cfg.odom_noise_v == 0.0 and cfg.odom_noise_w == 0.0:
+            self._odom = Pose2D(float(s[0]) - self._origin[0], float(s[1]) - self._origin[1], float(s[2]))
+            self._odom_vel = Action(float(s[3]), float(s[4]))
+            return
+        # Relative motion of this step in the old base frame, corrupted multiplicatively, then accumulated.
+        c, sn = math.cos(yaw0), math.sin(yaw0)
+        dx, dy = float(s[0]) - x0, float(s[1]) - y0
+        lx, ly = c * dx + sn * dy, -sn * dx + c * dy
+        dyaw = wrap_angle(float(s[2]) - yaw0)
+        ev, ew = self._rng.normal(0.0, 1.0, 2)
+        kv = 1.0 + cfg.odom_noise_v * ev
+        kw = 1.0 + cfg.odom_noise_w * ew
+        self._odom = self._odom.compose(Pose2D(lx * kv, ly * kv, dyaw * kw))
+        self._odom_vel = Action(float(s[3]) * kv, float(s[4]) * kw)
+
+    def odometry(self) -> Tuple[Pose2D, Action]:
+        """``(pose, velocity)`` of base_link in odom (``/odometry/filtered``)."""
+        return self._odom, self._odom_vel
+
+    # ------------------------------------------------------------------------------------------------
+    def ranges(self) -> np.ndarray:
+        """Noise-free exact ranges ``(H,)`` from the current pose (``inf`` = no return); a view, reused."""
+        spec = self.config.scan
+        s = self._state
+        c, sn = math.cos(s[2]), math.sin(s[2])
+        mx, my = spec.mount.x, spec.mount.y
+        ox = s[0] + c * mx - sn * my
+        oy = s[1] + sn * mx + c * my
+        cast_rays(
+            ox, oy, s[2] + spec.mount.yaw, self._cos, self._sin, spec.angle_min, self._inc,
+            self._cyl, self._radius, self._walls, spec.range_min, spec.range_max, self._ranges,
+        )  # fmt: skip
+        return self._ranges
+
+    def scan(self) -> Scan:
+        """One LiDAR sweep from the current pose, with Gaussian range noise (σ = ``scan_noise``).
+
+        Noisy ranges are clipped to ``[range_min, range_max]``; beams with no return read ``inf`` (or
+        ``range_max`` with ``report_inf=False``).
+        """
+        cfg = self.config
+        spec = cfg.scan
+        exact = self.ranges()
+        noise = self._rng.standard_normal(exact.shape[0]) if cfg.scan_noise > 0 else self._zeros
+        r = np.empty_like(exact)
+        add_range_noise(exact, noise, cfg.scan_noise, spec.range_min, spec.range_max, self._no_return, r)
+        return Scan(ranges=r, spec=spec, stamp=self.time)
+
+    def in_collision(self, pose_world: Pose2D) -> bool:
+        """Whether the footprint at ``pose_world`` overlaps an obstacle (does not change the state)."""
+        tmp = np.zeros(2)
+        hit = footprint_hit(
+            pose_world.x, pose_world.y, pose_world.yaw, self._hl, self._hw,
+            self._cyl, self._radius, self._walls, tmp,
+        )  # fmt: skip
+        return hit >= 0
