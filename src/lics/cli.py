@@ -23,6 +23,7 @@ COMMANDS = {
     "dataset": ("lics.commands.dataset", "read demonstration bags into a cached array file"),
     "train": ("lics.commands.train", "train a LiCS model (or an ablation) on demonstration bags"),
     "export": ("lics.commands.export", "export a checkpoint to ONNX / TorchScript"),
+    "report": ("lics.commands.report", "merge benchmark results into the paper's tables, plots and model card"),
 }
 
 
