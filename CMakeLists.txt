@@ -1,5 +1,6 @@
 cmake_minimum_required(VERSION 3.0.2)
 project(lics)
+# tools/*.sh are development scripts the Makefile runs (make demo, make bench), not rosrun executables.
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -40,6 +41,17 @@ add_executable(safety_check_node src/safety_check_node.cpp)
 target_link_libraries(safety_check_node ${catkin_LIBRARIES})
 add_dependencies(safety_check_node ${catkin_EXPORTED_TARGETS})
 
+# Python nodes: a few lines each; the logic lives in the Python package (ros/ adapters).
+catkin_install_python(PROGRAMS
+  nodes/barn_sim
+  nodes/barn_trial
+  nodes/global_planner
+  nodes/joy_teleop
+  nodes/${PROJECT_NAME}_node
+  nodes/noise_injector
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
+)
+
 install(TARGETS ${PROJECT_NAME}_safety_check_nodelet safety_check_node
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
@@ -64,4 +76,10 @@ if(CATKIN_ENABLE_TESTING)
 
   find_package(rostest REQUIRED)
   add_rostest(test/rostest/safety_watchdog.test)
+  add_rostest(test/rostest/closed_loop.test)
+  add_rostest(test/rostest/safety_wall.test)
+  add_rostest(test/rostest/watchdog_kill.test)
+  add_rostest(test/rostest/planner_action.test)
+  add_rostest(test/rostest/node_io.test)
+  add_rostest(test/rostest/record_fsmt.test)
 endif()

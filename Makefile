@@ -17,6 +17,9 @@ APT_PKGS := build-essential python3-venv \
   libgtest-dev googletest python3-nose catkin-lint catkin-tools \
   python3-rostopic python3-rosnode python3-tf2-ros python3-rosgraph-msgs
 
+# Everything at the top of the repo but the build outputs and the venv goes into the workspace's package folder.
+PKG_ITEMS := $(filter-out build .venv,$(wildcard *))
+
 .PHONY: help setup apt venv build test demo bench clean
 
 help:
@@ -44,8 +47,12 @@ $(VENV)/.stamp-requirements: requirements.txt setup.py | apt
 	@touch $@
 
 build: venv
-	@mkdir -p $(WS)/src build/ros_home
-	@[ -L $(WS)/src/lics ] || ln -sfn $(ROOT) $(WS)/src/lics
+	@# The package in the workspace is a real folder of links to the repo's top-level entries (not a link to the
+	@# repo itself, which holds build/ and .venv/: roslaunch's file search would recurse into them).
+	@[ ! -L $(WS)/src/lics ] || rm $(WS)/src/lics
+	@mkdir -p $(WS)/src/lics build/ros_home
+	@for f in $(PKG_ITEMS); do ln -sfn $(ROOT)/$$f $(WS)/src/lics/$$f; done
+	@find $(WS)/src/lics -maxdepth 1 -xtype l -delete
 	@grep -qs "$(VENV)/bin/python" $(WS)/build/CMakeCache.txt || rm -rf $(WS)/build $(WS)/devel
 	@echo "[setup] catkin_make in $(WS)"
 	@cd $(WS) && $(RUNENV) catkin_make -DPYTHON_EXECUTABLE=$(PY) -DCMAKE_BUILD_TYPE=Release \

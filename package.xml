@@ -39,6 +39,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>rostest</test_depend>
+  <test_depend>roslaunch</test_depend>
+  <test_depend>rosnode</test_depend>
+  <test_depend>rosgraph</test_depend>
   <test_depend>rosunit</test_depend>
   <test_depend>gtest</test_depend>
 

@@ -1,75 +1,212 @@
-// lics/SafetyCheckNodelet: vets /lics/cmd_vel_raw against /front/scan and publishes /cmd_vel.
+// lics/SafetyCheckNodelet: vets every command on lics/cmd_vel_raw against the latest front/scan and publishes
+// the safe command on cmd_vel (geometry in include/lics/safety_check.hpp, the C++ twin of lics.safety).
+//
+// Scan points are transformed from the laser frame into base_frame with tf2 (the mount is static, so the
+// latest transform is used). Any doubt stops the robot: no scan or no command for a timeout (watchdog), a scan
+// whose frame has no transform, invalid parameters. Each decision's verdict (lics::Verdict as a number) is
+// published on ~verdict for monitoring and tests.
+//
+// Parameters (private namespace; defaults in lics::SafetyConfig / NodeletParams): length, width, margin,
+// horizon, stop_ttc, rotate_min_w, backup_speed, backup_clearance, max_range (see lics.safety.SafetyConfig);
+// base_frame, scan_timeout, cmd_timeout, watchdog_rate.
 #include <geometry_msgs/Twist.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
 #include <ros/ros.h>
 #include <sensor_msgs/LaserScan.h>
+#include <std_msgs/UInt8.h>
+#include <tf2_eigen/tf2_eigen.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <Eigen/Geometry>
 
 #include <cmath>
+#include <memory>
 #include <mutex>
+#include <string>
 #include <vector>
 
 #include "lics/safety_check.hpp"
 
 namespace lics {
 
+/// ROS-side parameters of the nodelet (the geometry lives in SafetyConfig).
+struct NodeletParams {
+  std::string base_frame = "base_link";  // frame of the footprint
+  double scan_timeout = 0.2;             // no scan for this long -> zero velocity, s
+  double cmd_timeout = 0.15;             // no command for this long -> zero velocity, s (3 periods at 20 Hz)
+  double watchdog_rate = 50.0;           // how often the watchdog looks (and republishes zero while stale), Hz
+
+  std::string check() const {
+    if (base_frame.empty()) return "base_frame must not be empty";
+    if (!(std::isfinite(scan_timeout) && scan_timeout > 0.0)) return "scan_timeout must be > 0 s";
+    if (!(std::isfinite(cmd_timeout) && cmd_timeout > 0.0)) return "cmd_timeout must be > 0 s";
+    if (!(std::isfinite(watchdog_rate) && watchdog_rate > 0.0)) return "watchdog_rate must be > 0 Hz";
+    return "";
+  }
+};
+
 class SafetyCheckNodelet : public nodelet::Nodelet {
  public:
   void onInit() override {
     ros::NodeHandle& nh = getNodeHandle();
     ros::NodeHandle& pnh = getPrivateNodeHandle();
-    pnh.param("watchdog_timeout", cfg_.watchdog_timeout, cfg_.watchdog_timeout);
-    pnh.param("horizon", cfg_.horizon, cfg_.horizon);
-    pnh.param("laser_x", laser_x_, laser_x_);
+    loadParams(pnh);
+    tf_buffer_ = std::make_unique<tf2_ros::Buffer>();
+    tf_listener_ = std::make_unique<tf2_ros::TransformListener>(*tf_buffer_, nh);
     pub_ = nh.advertise<geometry_msgs::Twist>("cmd_vel", 1);
-    scan_sub_ = nh.subscribe("front/scan", 1, &SafetyCheckNodelet::onScan, this);
-    cmd_sub_ = nh.subscribe("lics/cmd_vel_raw", 1, &SafetyCheckNodelet::onCmd, this);
-    timer_ = nh.createTimer(ros::Duration(0.02), &SafetyCheckNodelet::onTimer, this);
+    verdict_pub_ = pnh.advertise<std_msgs::UInt8>("verdict", 10);
+    scan_sub_ = nh.subscribe("front/scan", 1, &SafetyCheckNodelet::onScan, this, ros::TransportHints().tcpNoDelay());
+    cmd_sub_ = nh.subscribe("lics/cmd_vel_raw", 1, &SafetyCheckNodelet::onCmd, this, ros::TransportHints().tcpNoDelay());
+    timer_ = nh.createTimer(ros::Duration(1.0 / params_.watchdog_rate), &SafetyCheckNodelet::onTimer, this);
+    NODELET_INFO("safety check: footprint %.3f x %.3f m + %.3f m margin, horizon %.2f s, watchdog %.2f / %.2f s%s",
+                 cfg_.length, cfg_.width, cfg_.margin, cfg_.horizon, params_.scan_timeout, params_.cmd_timeout,
+                 disabled_ ? " -- DISABLED by invalid parameters: always commanding zero velocity" : "");
   }
 
  private:
-  void onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    points_.clear();
-    for (size_t i = 0; i < msg->ranges.size(); ++i) {
-      const double r = msg->ranges[i];
-      if (!std::isfinite(r) || r < msg->range_min || r > msg->range_max) continue;
-      const double a = msg->angle_min + msg->angle_increment * static_cast<double>(i);
-      points_.emplace_back(laser_x_ + r * std::cos(a), r * std::sin(a));
+  void loadParams(ros::NodeHandle& pnh) {
+    pnh.param("length", cfg_.length, cfg_.length);
+    pnh.param("width", cfg_.width, cfg_.width);
+    pnh.param("margin", cfg_.margin, cfg_.margin);
+    pnh.param("horizon", cfg_.horizon, cfg_.horizon);
+    pnh.param("stop_ttc", cfg_.stop_ttc, cfg_.stop_ttc);
+    pnh.param("rotate_min_w", cfg_.rotate_min_w, cfg_.rotate_min_w);
+    pnh.param("backup_speed", cfg_.backup_speed, cfg_.backup_speed);
+    pnh.param("backup_clearance", cfg_.backup_clearance, cfg_.backup_clearance);
+    pnh.param("max_range", cfg_.max_range, cfg_.max_range);
+    pnh.param("base_frame", params_.base_frame, params_.base_frame);
+    pnh.param("scan_timeout", params_.scan_timeout, params_.scan_timeout);
+    pnh.param("cmd_timeout", params_.cmd_timeout, params_.cmd_timeout);
+    pnh.param("watchdog_rate", params_.watchdog_rate, params_.watchdog_rate);
+    std::string error = cfg_.check();
+    if (error.empty()) error = params_.check();
+    if (!error.empty()) {
+      // A safety layer that cannot be configured must not let commands through: fail closed, loudly.
+      NODELET_FATAL("invalid safety-check parameter in %s: %s; commanding zero velocity until restarted",
+                    pnh.getNamespace().c_str(), error.c_str());
+      disabled_ = true;
+      params_ = NodeletParams();
     }
-    last_scan_ = ros::Time::now();
+  }
+
+  void onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
+    const ros::Time now = ros::Time::now();
+    Eigen::Isometry3d laser_to_base = Eigen::Isometry3d::Identity();
+    std::string tf_error;
+    if (msg->header.frame_id != params_.base_frame) {
+      try {
+        laser_to_base = tf2::transformToEigen(
+            tf_buffer_->lookupTransform(params_.base_frame, msg->header.frame_id, ros::Time(0)));
+      } catch (const tf2::TransformException& e) {
+        tf_error = e.what();
+      }
+    }
+    const size_t n = msg->ranges.size();
+    if (n != cos_.size() || msg->angle_min != table_min_ || msg->angle_increment != table_inc_) {
+      cos_.resize(n);
+      sin_.resize(n);
+      for (size_t i = 0; i < n; ++i) {
+        const double a = msg->angle_min + msg->angle_increment * static_cast<double>(i);
+        cos_[i] = std::cos(a);
+        sin_[i] = std::sin(a);
+      }
+      table_min_ = msg->angle_min;
+      table_inc_ = msg->angle_increment;
+    }
+    Points2 pts(2, static_cast<Eigen::Index>(n));
+    Eigen::Index k = 0;
+    if (tf_error.empty()) {
+      const Eigen::Matrix3d rot = laser_to_base.linear();
+      const Eigen::Vector3d trans = laser_to_base.translation();
+      for (size_t i = 0; i < n; ++i) {
+        const double r = msg->ranges[i];
+        // Invalid readings (nan, inf, outside the driver's limits) are no return: free space.
+        if (!std::isfinite(r) || r < msg->range_min || r > msg->range_max || r > cfg_.max_range + 1.0) continue;
+        const Eigen::Vector3d p = rot * Eigen::Vector3d(r * cos_[i], r * sin_[i], 0.0) + trans;
+        pts(0, k) = p.x();
+        pts(1, k) = p.y();
+        ++k;
+      }
+    }
+    pts.conservativeResize(2, k);
+    std::lock_guard<std::mutex> lock(mutex_);
+    points_ = pointsInRange(pts, cfg_);
+    tf_error_ = tf_error;
+    scan_frame_ = msg->header.frame_id;
+    last_scan_ = now;
   }
 
   void onCmd(const geometry_msgs::Twist::ConstPtr& msg) {
-    geometry_msgs::Twist out;
+    geometry_msgs::Twist out;  // zero unless proven safe
+    Verdict verdict = Verdict::kStop;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       last_cmd_ = ros::Time::now();
-      if (fresh(last_scan_)) {
-        const double free = linearFreeDistance(points_, msg->linear.x, cfg_);
-        if (free > std::abs(msg->linear.x) * cfg_.horizon) out = *msg;
+      if (disabled_) {
+        NODELET_ERROR_THROTTLE(5.0, "safety check disabled by invalid parameters: commanding zero velocity");
+      } else if (!fresh(last_scan_, params_.scan_timeout)) {
+        NODELET_WARN_THROTTLE(1.0, "no scan on front/scan for more than %.2f s: commanding zero velocity",
+                              params_.scan_timeout);
+      } else if (!tf_error_.empty()) {
+        NODELET_WARN_THROTTLE(1.0, "no transform %s <- %s (%s): commanding zero velocity",
+                              params_.base_frame.c_str(), scan_frame_.c_str(), tf_error_.c_str());
+      } else {
+        const SafetyDecision d = decideFiltered(points_, msg->linear.x, msg->angular.z, cfg_);
+        out.linear.x = d.v;
+        out.angular.z = d.w;
+        verdict = d.verdict;
+        if (verdict != Verdict::kPass) {
+          NODELET_DEBUG_THROTTLE(0.5, "command (%.2f, %.2f) -> %s (%.2f, %.2f), time to collision %.3f s",
+                                 msg->linear.x, msg->angular.z, verdictName(verdict), d.v, d.w, d.ttc);
+        }
       }
     }
     pub_.publish(out);
+    publishVerdict(verdict);
   }
 
   void onTimer(const ros::TimerEvent&) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (!last_cmd_.isZero() && !(fresh(last_cmd_) && fresh(last_scan_))) {
-      pub_.publish(geometry_msgs::Twist());  // watchdog: stale input -> stop
+    bool stale = false;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stale = !fresh(last_cmd_, params_.cmd_timeout) || !fresh(last_scan_, params_.scan_timeout);
+      if (stale && !last_cmd_.isZero() && !fresh(last_cmd_, params_.cmd_timeout)) {
+        NODELET_WARN_THROTTLE(2.0, "watchdog: no command on lics/cmd_vel_raw for more than %.2f s: zero velocity",
+                              params_.cmd_timeout);
+      }
+    }
+    if (stale) {
+      pub_.publish(geometry_msgs::Twist());
+      publishVerdict(Verdict::kStop);
     }
   }
 
-  bool fresh(const ros::Time& t) const {
-    return !t.isZero() && (ros::Time::now() - t).toSec() <= cfg_.watchdog_timeout;
+  void publishVerdict(Verdict v) {
+    std_msgs::UInt8 m;
+    m.data = static_cast<uint8_t>(v);
+    verdict_pub_.publish(m);
+  }
+
+  bool fresh(const ros::Time& t, double timeout) const {
+    return !t.isZero() && (ros::Time::now() - t).toSec() <= timeout;
   }
 
   SafetyConfig cfg_;
-  double laser_x_ = 0.055;
-  std::mutex mutex_;
-  std::vector<Eigen::Vector2d> points_;
+  NodeletParams params_;
+  bool disabled_ = false;
+  std::unique_ptr<tf2_ros::Buffer> tf_buffer_;
+  std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
+  std::vector<double> cos_, sin_;  // beam direction table, rebuilt when the scan geometry changes
+  double table_min_ = 0.0, table_inc_ = 0.0;
+
+  std::mutex mutex_;  // guards everything below
+  Points2 points_;
+  std::string tf_error_, scan_frame_;
   ros::Time last_scan_, last_cmd_;
-  ros::Publisher pub_;
+
+  ros::Publisher pub_, verdict_pub_;
   ros::Subscriber scan_sub_, cmd_sub_;
   ros::Timer timer_;
 };

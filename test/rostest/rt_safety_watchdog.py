@@ -1,58 +1,92 @@
 #!/usr/bin/env python3
-"""rostest: the safety node passes a safe command, and its watchdog stops the robot when commands stop."""
+"""rostest of the safety nodelet alone (standalone wrapper), with synthetic scans and commands:
+a safe command passes (and a second instance with an invalid parameter only ever commands zero); a wall
+ahead scales then stops the command exactly as the Python reference decides; a scan without a transform
+stops; the watchdog zeroes /cmd_vel when commands stop."""
 
 from __future__ import annotations
 
-import math
 import time
 import unittest
 
+import numpy as np
 import rospy
 from geometry_msgs.msg import Twist
+from rt_common import Recorder, make_scan, publish_laser_tf, wait_for
 from sensor_msgs.msg import LaserScan
+from std_msgs.msg import UInt8
 
 import rostest
+from lics.ros.convert import scan_from_msg
+from lics.safety import SafetyCheck, SafetyConfig, Verdict
+from lics.types import Pose2D
 
-
-def _scan(range_m: float) -> LaserScan:
-    msg = LaserScan()
-    msg.header.frame_id = "front_laser"
-    msg.header.stamp = rospy.Time.now()
-    msg.angle_min, msg.angle_max = -2.35619, 2.35619
-    msg.angle_increment = (msg.angle_max - msg.angle_min) / 719
-    msg.range_min, msg.range_max = 0.1, 30.0
-    msg.ranges = [range_m] * 720
-    return msg
+CMD_TIMEOUT = 0.15  # s, config/safety.yaml
 
 
 class SafetyWatchdogTest(unittest.TestCase):
-    def setUp(self) -> None:
-        self.received = []  # (wall time, v)
-        rospy.Subscriber("/cmd_vel", Twist, lambda m: self.received.append((time.monotonic(), m.linear.x)))
-        self.scan_pub = rospy.Publisher("/front/scan", LaserScan, queue_size=1)
-        self.cmd_pub = rospy.Publisher("/lics/cmd_vel_raw", Twist, queue_size=1)
-        deadline = time.monotonic() + 10.0
-        while self.cmd_pub.get_num_connections() == 0 or self.scan_pub.get_num_connections() == 0:
-            self.assertLess(time.monotonic(), deadline, "safety_check_node never subscribed")
-            time.sleep(0.05)
+    @classmethod
+    def setUpClass(cls) -> None:
+        cls.tf = publish_laser_tf(0.055)
+        cls.out = Recorder("/cmd_vel", Twist)
+        cls.verdicts = Recorder("/safety_check/verdict", UInt8)
+        cls.bad_out = Recorder("/bad/cmd_vel", Twist)
+        cls.scan_pub = rospy.Publisher("/front/scan", LaserScan, queue_size=1)
+        cls.cmd_pub = rospy.Publisher("/lics/cmd_vel_raw", Twist, queue_size=1)
+        wait_for(lambda: cls.cmd_pub.get_num_connections() and cls.scan_pub.get_num_connections(), 10.0,
+                 "safety_check to subscribe")
+        wait_for(lambda: cls.out.sub.get_num_connections(), 10.0, "safety_check to publish /cmd_vel")
 
-    def test_pass_then_watchdog_stop(self) -> None:
+    def _drive(self, scan: LaserScan, v: float, w: float = 0.0, n: int = 10) -> Twist:
+        """Sends ``n`` scan + command pairs at 20 Hz and returns the last vetted command."""
         cmd = Twist()
-        cmd.linear.x = 0.5
+        cmd.linear.x, cmd.angular.z = v, w
         rate = rospy.Rate(20)
-        for _ in range(20):  # 1 s of free space ahead and a steady command
-            self.scan_pub.publish(_scan(10.0))
+        for _ in range(n):
+            scan.header.stamp = rospy.Time.now()
+            self.scan_pub.publish(scan)
+            rospy.sleep(0.005)
             self.cmd_pub.publish(cmd)
             rate.sleep()
-        passed = [v for _, v in self.received if math.isclose(v, 0.5)]
-        self.assertGreater(len(passed), 5, "a safe command was not relayed: %r" % self.received[-5:])
+        time.sleep(0.02)
+        return self.out.last()
+
+    def test_1_safe_command_passes_then_watchdog_stops(self) -> None:
+        last = self._drive(make_scan(10.0), 0.5, 0.2, n=20)
+        self.assertAlmostEqual(last.linear.x, 0.5, places=6)
+        self.assertAlmostEqual(last.angular.z, 0.2, places=6)
+        bad = [m.linear.x for _, _, m in self.bad_out.snapshot()]
+        self.assertTrue(bad and all(v == 0.0 for v in bad), "a misconfigured safety node let a command through")
         t_stop = time.monotonic()
-        time.sleep(0.6)  # commands stop; the watchdog must zero /cmd_vel within its 0.2 s timeout
-        after = [(t, v) for t, v in self.received if t > t_stop]
+        time.sleep(0.5)  # commands stop; the watchdog must zero /cmd_vel within its timeout
+        after = [(t, m.linear.x) for t, _, m in self.out.snapshot() if t > t_stop]
         zeros = [t for t, v in after if v == 0.0]
         self.assertTrue(zeros, "watchdog never published a zero command")
-        self.assertLess(zeros[0] - t_stop, 0.35, "watchdog took %.3f s to stop" % (zeros[0] - t_stop))
+        self.assertLess(zeros[0] - t_stop, CMD_TIMEOUT + 0.1, "watchdog took %.3f s to stop" % (zeros[0] - t_stop))
         self.assertEqual(after[-1][1], 0.0)
+
+    def test_2_wall_ahead_matches_the_python_reference(self) -> None:
+        reference = SafetyCheck(SafetyConfig())
+        seen = set()
+        cases = [(0.8, 1.0, 0.0), (0.5, 1.0, 0.0), (0.5, 1.0, 0.8), (0.4, 1.0, 0.0), (0.3, 1.0, 0.0), (0.3, 1.0, 0.8)]
+        for rng, v, w in cases:
+            scan = make_scan(rng)
+            out = self._drive(scan, v, w)
+            expect = reference.check(scan_from_msg(scan, Pose2D(0.055, 0.0, 0.0)).points_base(5.0), v, w)
+            seen.add(expect.verdict)
+            self.assertAlmostEqual(out.linear.x, expect.v, delta=1e-4, msg="wall at %.2f m: %s" % (rng, expect))
+            self.assertAlmostEqual(out.angular.z, expect.w, delta=1e-4, msg="wall at %.2f m: %s" % (rng, expect))
+            self.assertEqual(self.verdicts.last().data, int(expect.verdict))
+        self.assertTrue({Verdict.PASS, Verdict.SCALED, Verdict.STOP, Verdict.BACK_UP} <= seen, seen)
+
+    def test_3_scan_without_transform_stops(self) -> None:
+        self.assertGreater(self._drive(make_scan(10.0), 0.5).linear.x, 0.4)
+        last = self._drive(make_scan(10.0, frame="ghost_laser"), 0.5)
+        self.assertEqual((last.linear.x, last.angular.z), (0.0, 0.0))
+        nan = make_scan(10.0)
+        nan.ranges = [float("nan")] * 720  # no returns at all: free space, the command passes
+        self.assertAlmostEqual(self._drive(nan, 0.5).linear.x, 0.5, places=6)
+        self.assertTrue(np.isfinite(self.out.last().linear.x))
 
 
 if __name__ == "__main__":

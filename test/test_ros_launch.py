@@ -1,0 +1,88 @@
+"""Every launch file parses (roslaunch's own loader, no master) and wires what it promises: the nodes, the
+topics and the parameters the launch arguments set."""
+
+from __future__ import annotations
+
+import pathlib
+from typing import Dict, List, Tuple
+
+import pytest
+import roslaunch.config
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / "launch"
+
+
+def _load(name: str, *args: str) -> Tuple[Dict[str, object], Dict[str, object]]:
+    """(nodes by name, params by key) of ``launch/name`` with ``args`` (``key:=value``)."""
+    cfg = roslaunch.config.load_config_default([(str(LAUNCH / name), list(args))], None, verbose=False)
+    nodes = {n.name: n for n in cfg.nodes}
+    params = {k: p.value for k, p in cfg.params.items()}
+    return nodes, params
+
+
+@pytest.fixture(autouse=True)
+def _package_path(monkeypatch):
+    # $(find lics) must resolve to this checkout, whether or not a workspace is sourced.
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(ROOT))
+
+
+def test_every_launch_file_parses():
+    names: List[str] = sorted(p.name for p in LAUNCH.glob("*.launch"))
+    assert names == ["barn_sim.launch", "jackal.launch", "lics.launch", "record_fsmt.launch", "record_joystick.launch"]
+    for name in names:
+        nodes, _ = _load(name)
+        assert nodes, name
+
+
+def test_lics_launch_is_the_submission():
+    nodes, params = _load("lics.launch")
+    assert set(nodes) == {"global_planner", "lics_node", "safety_check"}
+    assert nodes["safety_check"].type == "safety_check_node"
+    assert params["/lics_node/use_safety"] is True and params["/lics_node/policy"] == "lics"
+    assert params["/lics_node/model"].endswith("models/lics.pt")
+    assert params["/safety_check/cmd_timeout"] == pytest.approx(0.15)
+    nodes, params = _load("lics.launch", "use_safety:=false", "use_move_base:=true", "nodelet_manager:=mgr")
+    assert set(nodes) == {"lics_node"} and params["/lics_node/use_safety"] is False
+    nodes, _ = _load("lics.launch", "nodelet_manager:=mgr")
+    assert nodes["safety_check"].type == "nodelet" and nodes["safety_check"].args.split() == [
+        "load", "lics/SafetyCheckNodelet", "mgr"]
+
+
+def test_barn_sim_launch_runs_a_trial_in_sim_time():
+    nodes, params = _load("barn_sim.launch", "world_idx:=4", "real_time_factor:=3.0", "policy:=fsmt")
+    assert set(nodes) == {"barn_sim", "barn_trial", "global_planner", "lics_node", "safety_check"}
+    assert params["/use_sim_time"] is True
+    assert params["/barn_sim/world_idx"] == 4 and params["/barn_trial/world_idx"] == 4
+    assert params["/barn_sim/real_time_factor"] == 3.0
+    assert nodes["barn_trial"].required and nodes["barn_sim"].required
+    # The watchdog budget stays 0.15 s of wall time when simulated time runs 3x faster.
+    assert params["/safety_check/cmd_timeout"] == pytest.approx(0.45)
+
+
+def test_jackal_launch_uses_move_base_resampling_and_one_metre_lookahead():
+    nodes, params = _load("jackal.launch")
+    assert set(nodes) == {"lics_node", "safety_check"}  # move_base comes from the robot
+    assert params["/lics_node/lookahead"] == 1.0 and params["/lics_node/beams"] == 720
+    assert params["/lics_node/use_safety"] is True and params["/lics_node/plan_timeout"] == 0.0
+
+
+def test_record_fsmt_launch_injects_noise_and_records_the_design_topics():
+    nodes, params = _load("record_fsmt.launch", "sigma:=0.3", "bag:=/tmp/x.bag")
+    assert "safety_check" not in nodes and {"noise_injector", "record", "barn_trial"} <= set(nodes)
+    assert params["/lics_node/cmd_topic"] == "/lics/expert_cmd"
+    assert params["/noise_injector/sigma"] == 0.3 and params["/barn_trial/noise_sigma"] == 0.3
+    assert params["/barn_trial/metadata"] is True
+    topics = nodes["record"].args.split()
+    assert topics[:2] == ["-O", "/tmp/x.bag"]
+    assert {"/front/scan", "/odometry/filtered", "/move_base/GlobalPlanner/plan", "/lics/expert_cmd", "/cmd_vel",
+            "/lics/metadata"} <= set(topics)
+
+
+def test_record_joystick_launch_records_joy_and_the_executed_command():
+    nodes, params = _load("record_joystick.launch", "start_joy:=false")
+    assert set(nodes) == {"joy_teleop", "noise_injector", "record"}
+    assert params["/noise_injector/sigma"] == 0.0
+    assert {"/joy", "/cmd_vel", "/front/scan"} <= set(nodes["record"].args.split())
+    nodes, _ = _load("record_joystick.launch", "sim:=true", "start_joy:=false")
+    assert {"barn_sim", "global_planner", "barn_trial"} <= set(nodes)

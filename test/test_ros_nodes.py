@@ -1,0 +1,266 @@
+"""The ROS-free logic of the nodes: lics_node's controller (bad input → stop), its config and policy loading,
+the BARN trial judge, the noise injector and the world selection shared by barn_sim and barn_trial."""
+
+from __future__ import annotations
+
+import math
+from typing import List
+
+import numpy as np
+import pytest
+
+from lics.ros.lics_node import LicsController, LicsNodeError, NodeConfig, _Trigger, build_policy
+from lics.ros.noise_node import NoiseConfig, NoiseError, NoiseInjector
+from lics.ros.params import ParamError, dict_getter, load_config
+from lics.ros.planner_node import PlannerNodeConfig, build_planner
+from lics.ros.sim_node import SimNodeConfig
+from lics.ros.trial_node import TrialJudge, append_line
+from lics.ros.worlds import WorldSelectError, scene_world, select_world
+from lics.types import BARN_SCAN, STOP, Action, Observation, Path, Pose2D, Scan, ScanSpec
+from lics.world import BARN_START_WORLD
+
+DRIVE = Action(0.5, 0.1)
+
+
+class RecordingPolicy:
+    """Drives at 0.5 m/s and remembers what it saw; can be told to fail."""
+
+    name = "recording"
+
+    def __init__(self, output=DRIVE) -> None:
+        self.seen: List[Observation] = []
+        self.output = output
+        self.resets = 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def act(self, obs: Observation) -> Action:
+        self.seen.append(obs)
+        if isinstance(self.output, Exception):
+            raise self.output
+        return self.output
+
+
+def _ready(policy=None, **cfg) -> LicsController:
+    ctl = LicsController(NodeConfig(policy="goal", **cfg).check(), policy or RecordingPolicy())
+    ctl.set_scan(Scan(np.full(720, 3.0), BARN_SCAN, 1.0), now=1.0)
+    ctl.set_odometry(Pose2D(0.0, 0.0, math.pi / 2), Action(0.2, 0.0), now=1.0)
+    ctl.set_plan(Path(np.array([[0.0, 0.0], [0.0, 10.0]])), now=1.0)
+    return ctl
+
+
+def test_good_inputs_reach_the_policy():
+    policy = RecordingPolicy()
+    ctl = _ready(policy)
+    out = ctl.step(1.05)
+    assert out.problem == "" and out.action == Action(0.5, 0.1)
+    obs = policy.seen[-1]
+    assert obs.pose == Pose2D(0.0, 0.0, math.pi / 2) and obs.velocity == Action(0.2, 0.0)
+    assert np.allclose(obs.goal, [0.0, 10.0])
+    assert out.local_goal.valid and out.local_goal.x == pytest.approx(2.0)  # L = 2 m straight ahead
+
+
+@pytest.mark.parametrize(
+    "spoil, problem",
+    [
+        (lambda c: setattr(c, "scan", None), "no_scan"),
+        (lambda c: setattr(c, "scan_time", -5.0), "scan_stale"),
+        (lambda c: setattr(c, "pose", None), "no_odom"),
+        (lambda c: setattr(c, "odom_time", -5.0), "odom_stale"),
+        (lambda c: setattr(c, "plan", None), "no_plan"),
+        (lambda c: c.set_plan(Path(np.zeros((0, 2))), 1.0), "plan_empty"),
+        (lambda c: setattr(c, "plan_time", -20.0), "plan_stale"),
+        (lambda c: c.set_plan(None, 1.0, "plan_frame", "plan in frame 'map' with no transform"), "plan_frame"),
+        (lambda c: c.set_scan(None, 1.0, "scan_tf", "no transform base_link <- laser"), "scan_tf"),
+    ],
+)
+def test_bad_input_stops_with_a_reason(spoil, problem):
+    ctl = _ready()
+    spoil(ctl)
+    out = ctl.step(1.05)
+    assert out.action == STOP
+    assert out.problem == problem
+    assert "zero velocity" in out.message
+
+
+def test_plan_timeout_zero_never_goes_stale():
+    ctl = _ready(plan_timeout=0.0)
+    ctl.plan_time = -1e6
+    assert ctl.step(1.05).problem == ""
+
+
+def test_nan_and_out_of_range_beams_are_no_return_but_a_nan_scan_stops():
+    ctl = _ready()
+    r = np.full(720, 3.0)
+    r[:100] = np.nan
+    r[100:110] = 0.0  # below range_min
+    r[110:120] = 12.0  # beyond laser_clip
+    ctl.set_scan(Scan(r, BARN_SCAN, 1.0), 1.0)
+    assert ctl.step(1.05).problem == ""
+    seen = ctl.scan.ranges
+    assert np.isinf(seen[:120]).all() and np.allclose(seen[120:], 3.0)
+    ctl.set_scan(Scan(np.full(720, np.nan), BARN_SCAN, 1.0), 1.0)
+    out = ctl.step(1.05)
+    assert out.action == STOP and out.problem == "scan_invalid" and "NaN" in out.message
+
+
+def test_wrong_beam_count_is_resampled_to_the_configured_beams():
+    policy = RecordingPolicy()
+    ctl = _ready(policy)
+    ust = ScanSpec(beams=1081, angle_min=-2.35619449, angle_max=2.35619449, range_max=30.0, mount=Pose2D(0.1, 0, 0))
+    r = np.full(1081, 4.0)
+    r[540] = 0.8  # one thin obstacle straight ahead must survive the resampling
+    ctl.set_scan(Scan(r, ust, 1.0), 1.0)
+    assert ctl.step(1.05).problem == ""
+    scan = policy.seen[-1].scan
+    assert scan.ranges.shape == (720,) and scan.spec.beams == 720
+    assert scan.ranges.min() == pytest.approx(0.8)
+    assert scan.spec.angle_min == BARN_SCAN.angle_min  # snapped to the exact BARN geometry
+    assert scan.spec.mount == Pose2D(0.1, 0, 0)
+    assert "1081" in ctl.notes["resample"]
+
+
+@pytest.mark.parametrize("output", [RuntimeError("boom"), Action(float("nan"), 0.0), "not an action"])
+def test_policy_errors_stop_and_never_raise(output):
+    ctl = _ready(RecordingPolicy(output))
+    out = ctl.step(1.05)
+    assert out.action == STOP and out.problem in ("policy_error", "policy_output")
+
+
+def test_commands_are_clipped_to_the_limits():
+    ctl = _ready(RecordingPolicy(Action(5.0, -9.0)), max_v=1.0, max_w=2.0)
+    assert ctl.step(1.05).action == Action(1.0, -2.0)
+
+
+def test_new_goal_resets_the_policy():
+    policy = RecordingPolicy()
+    ctl = _ready(policy)
+    ctl.set_goal(np.array([1.0, 2.0]))
+    assert policy.resets == 1 and np.allclose(ctl.goal, [1.0, 2.0])
+
+
+def test_trigger_keeps_the_average_rate_phase_locked_to_scans():
+    trig = _Trigger(0.05)  # 20 Hz from 50 Hz scans
+    scans = np.arange(0.0, 10.0, 0.02)
+    steps = [t for t in scans if trig.due(float(t))]
+    assert abs(len(steps) / 10.0 - 20.0) <= 0.5
+    trig = _Trigger(0.05)  # 20 Hz scans with jitter: one step per scan
+    rng = np.random.default_rng(0)
+    scans = np.arange(0.0, 5.0, 0.05) + rng.uniform(-0.004, 0.004, 100)
+    assert sum(trig.due(float(t)) for t in scans) == 100
+
+
+def test_node_config_from_params_and_errors():
+    cfg = load_config(NodeConfig, dict_getter({"policy": "goal", "max_v": 1, "use_safety": "false", "beams": 720.0}))
+    assert cfg.max_v == 1.0 and cfg.use_safety is False and cfg.output_topic == "/cmd_vel"
+    assert load_config(NodeConfig, dict_getter({})).output_topic == "/lics/cmd_vel_raw"
+    with pytest.raises(ParamError, match="max_v"):
+        load_config(NodeConfig, dict_getter({"max_v": -1.0}))
+    with pytest.raises(ParamError, match="rate"):
+        load_config(NodeConfig, dict_getter({"rate": "fast"}))
+    with pytest.raises(ParamError, match="trigger"):
+        load_config(NodeConfig, dict_getter({"trigger": "sometimes"}))
+
+
+def test_missing_model_is_a_clear_error_naming_the_path(tmp_path):
+    missing = tmp_path / "nope.pt"
+    with pytest.raises(LicsNodeError, match=str(missing)):
+        build_policy(NodeConfig(policy="lics", model=str(missing)))
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(LicsNodeError, match="bad.pt"):
+        build_policy(NodeConfig(policy="lics", model=str(bad)))
+    with pytest.raises(LicsNodeError, match="unknown policy"):
+        build_policy(NodeConfig(policy="warp_drive"))
+
+
+def test_goal_policy_gets_the_nodes_lookahead():
+    policy = build_policy(NodeConfig(policy="goal", lookahead=1.0, max_v=0.8))
+    assert policy.lookahead == 1.0 and policy.max_v == 0.8
+
+
+def test_planner_falls_back_when_the_requested_one_cannot_be_built():
+    planner, warning = build_planner(PlannerNodeConfig(planner="static"))
+    assert planner.name == "static" and warning == ""
+    planner, warning = build_planner(PlannerNodeConfig(planner="astar", planner_options={"no_such_option": 1}))
+    assert planner.name == "static" and "astar" in warning
+
+
+def test_judge_applies_the_barn_protocol():
+    world = scene_world("empty", 3)
+    judge = TrialJudge(world, timeout=100.0)
+    x0, y0, yaw = BARN_START_WORLD
+    t = 1.0
+    for y in np.arange(y0, y0 + 0.05, 0.01):  # stands almost still: the clock has not started
+        judge.on_pose(t, Pose2D(x0, y, yaw))
+        t += 0.1
+    assert judge.t_start is None
+    for y in np.arange(y0 + 0.05, y0 + 9.5, 0.1):
+        if judge.on_pose(t, Pose2D(x0, y, yaw), Action(1.0, 0.0)):
+            break
+        t += 0.1
+    assert judge.done and judge.success
+    res = judge.result()
+    assert res.world_idx == 3 and res.success and not res.collided and not res.timeout
+    assert res.time == pytest.approx(judge.t_end - judge.t_start)
+    assert res.nav_metric == pytest.approx(res.optimal_time / max(res.time, 2 * res.optimal_time))
+    assert res.out_line().startswith("3 1 0 0 ")
+
+
+def test_judge_collision_and_timeout(tmp_path):
+    world = scene_world("wall")
+    judge = TrialJudge(world, timeout=5.0)
+    judge.on_pose(1.0, Pose2D(*BARN_START_WORLD))
+    judge.on_collision(2.0, np.array([-2.25, 5.5]))
+    res = judge.result()
+    assert res.collided and not res.success and res.nav_metric == 0.0 and res.world_idx == -1
+    judge = TrialJudge(world, timeout=5.0)
+    for k in range(100):
+        if judge.on_pose(1.0 + 0.1 * k, Pose2D(*BARN_START_WORLD)):
+            break
+    res = judge.result()
+    assert res.timeout and res.time == pytest.approx(5.0)
+    out = tmp_path / "sub" / "out.txt"
+    append_line(str(out), res.out_line())
+    append_line(str(out), res.out_line())
+    assert out.read_text().splitlines() == [res.out_line()] * 2
+
+
+def test_noise_injector_is_seeded_clipped_and_statistically_right():
+    a = NoiseInjector(NoiseConfig(sigma=0.25, seed=4))
+    b = NoiseInjector(NoiseConfig(sigma=0.25, seed=4))
+    cmds = [a.apply(Action(1.0, 0.0)) for _ in range(4000)]
+    assert cmds[:5] == [b.apply(Action(1.0, 0.0)) for _ in range(5)]
+    v = np.array([c.v for c in cmds])
+    w = np.array([c.w for c in cmds])
+    assert abs(v.mean() - 1.0) < 0.02 and abs(v.std() - 0.25) < 0.02
+    assert abs(w.mean()) < 0.02 and abs(w.std() - 0.25) < 0.02
+    edge = NoiseInjector(NoiseConfig(sigma=1.0, max_v=2.0, max_w=3.14))
+    out = [edge.apply(Action(2.0, 3.14)) for _ in range(200)]
+    assert max(c.v for c in out) <= 2.0 and max(c.w for c in out) <= 3.14
+    assert NoiseInjector(NoiseConfig(sigma=0.0)).apply(Action(0.4, 0.2)) == Action(0.4, 0.2)
+    with pytest.raises(NoiseError):
+        NoiseConfig(sigma=-1.0).check()
+
+
+def test_world_selection_matches_between_sim_and_trial(tmp_path):
+    a = select_world("", 7, seed=11)
+    b = select_world("", 7, seed=11)
+    assert a.index == 7 and np.array_equal(a.cylinders, b.cylinders)
+    assert a.optimal_time() == b.optimal_time()
+    wall = scene_world("wall")
+    ahead = wall.cylinders[np.abs(wall.cylinders[:, 1] - (BARN_START_WORLD[1] + 2.5)) < 1e-9]
+    assert np.all(np.diff(np.sort(ahead[:, 0])) < 2 * wall.radius)  # no gap in the wall
+    with pytest.raises(WorldSelectError, match="unknown scene"):
+        select_world("", 0, 0, scene="moon")
+    with pytest.raises(ValueError, match=str(tmp_path)):
+        select_world(str(tmp_path), 0, 0)
+
+
+def test_sim_node_config_validation():
+    assert load_config(SimNodeConfig, dict_getter({"real_time_factor": 10})).real_time_factor == 10.0
+    with pytest.raises(ParamError, match="real_time_factor"):
+        load_config(SimNodeConfig, dict_getter({"real_time_factor": 0.0}))
+    with pytest.raises(ParamError, match="physics_rate"):
+        load_config(SimNodeConfig, dict_getter({"scan_rate": 500.0}))
