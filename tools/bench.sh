@@ -1,4 +1,190 @@
-#!/usr/bin/env bash
+# tools/bench.sh — `make bench`: micro-benchmarks + closed-loop benchmarks + the report.
+#
+# Run from the repository root with the venv on PATH (`make bench` does both): `bash tools/bench.sh`.
+# (Deliberately not executable: catkin_lint would take an executable file for a ROS program.)
+#
+# FAST variant (default; minutes: on 2 shared cores ~2.5 min of lics perf + ~4 min of trials without a model,
+# most of it DWA running into the 100 s timeout):
+#   1. lics perf --json                                   -> build/bench/perf.json
+#   2. a handful of generated worlds (lics worlds generate, no BARN folder needed)
+#                                                         -> build/bench/worlds
+#   3. lics bench, 1 trial per world: fsmt, dwa and lics (lics only if models/lics.pt exists)
+#        static plan at 1.4 and 2.0 m/s                   -> build/bench/static
+#        A* plan at 1.4 m/s                               -> build/bench/astar
+#        lics with the safety filter on, 1.4 and 2.0 m/s  -> build/bench/safety
+#   4. lics report (tables, report.json, plots)           -> build/bench/report
+#   With BARN_DIR=../shared/barn (any BARN folder) the worlds are the first FAST_WORLDS of its test50 split.
+#
+# FULL variant (`FULL=1 make bench`; the issue-7 experiments of the model card, hours on a laptop):
+#   BARN test50 (BARN_DIR, default ../shared/barn), 3 trials per world and setting:
+#     Table I    static plan, 1.2 1.4 1.6 1.8 2.0 m/s, lics fsmt dwa   -> build/bench/full/static
+#     Table II   A* plan at 1.4 m/s, lics fsmt dwa                     -> build/bench/full/astar
+#     Table III  the 16 hardest worlds by the experts' results (from the two runs above, in the report)
+#     Ablation   models/lics_{mlp,rnn,lstm,sigma0}.pt as policy lics, static plan, all speeds
+#                                                                      -> build/bench/full/ablation_NAME
+#     Safety     lics with the safety filter on at 1.4 and 2.0 m/s (off = Table I)
+#                                                                      -> build/bench/full/safety
+#   then lics report into build/bench/full/report and the `results` section of models/MODEL_CARD.md (with
+#   copies of report.json, tables.md and the PNGs in models/results/, which the card links to), and — when
+#   README.md has `<!-- BEGIN results -->` / `<!-- END results -->` markers — Table I and the plot into it.
+#   Trial count: 3 policies × 5 speeds × 50 worlds × 3 = 2250 (Table I) + 450 (II) + 750 per ablation model
+#   + 300 (safety).
+#
+# Environment:
+#   FULL=1           run the full variant
+#   BARN_DIR=DIR     BARN world folder (world_files/, path_files/); fast: first FAST_WORLDS of test50
+#   WORKERS=N        worker processes of lics bench (default: all cores)
+#   OUT=DIR          output root (default build/bench)
+#   MODEL=PATH       LiCS checkpoint (default models/lics.pt)
+#   FAST_WORLDS=N    worlds of the fast variant (default 4)
+#   SPEEDS=LIST      max speeds of the speed sweep (default fast 1.4,2.0; full 1.2,1.4,1.6,1.8,2.0)
+#   TRIALS=N         trials per world and setting (default fast 1; full 3)
+#   ABLATIONS=LIST   full: ablation checkpoints as NAME=PATH,... (default lics_mlp=models/lics_mlp.pt,
+#                    lics_rnn=models/lics_rnn.pt, lics_lstm=models/lics_lstm.pt, lics_sigma0=models/lics_sigma0.pt;
+#                    missing files are skipped with a message)
+#   MODEL_CARD=PATH  full: the model card whose `results` section the report fills (default
+#                    models/MODEL_CARD.md; MODEL_CARD= to leave it alone)
+#   RESUME=1         skip a run whose results.json already exists (a FULL run interrupted half-way)
+#   POLICIES=LIST    override the policies of Tables I/II (default fsmt,dwa + lics when the model exists)
+#   PERF=0           skip lics perf
 set -euo pipefail
-echo "make bench: no benchmarks yet" >&2
-exit 1
+
+command -v lics >/dev/null || { echo "bench.sh: 'lics' is not on PATH (run 'make bench', or put .venv/bin on PATH)" >&2; exit 2; }
+
+FULL=${FULL:-0}
+OUT=${OUT:-build/bench}
+WORKERS=${WORKERS:-$(nproc 2>/dev/null || echo 1)}
+MODEL=${MODEL:-models/lics.pt}
+RESUME=${RESUME:-0}
+FAILED=()
+
+say() { printf '\n[bench] %s\n' "$*" >&2; }
+
+# run_bench DIR ARGS...: one lics bench run into DIR (skipped with RESUME=1 when DIR/results.json exists)
+run_bench() {
+  local dir=$1; shift
+  if [ "$RESUME" = 1 ] && [ -s "$dir/results.json" ]; then
+    say "RESUME=1: keeping $dir/results.json"
+    return 0
+  fi
+  say "lics bench $* --workers $WORKERS --out $dir"
+  local t0=$SECONDS
+  if lics bench "$@" --workers "$WORKERS" --out "$dir" --no-progress; then
+    say "$dir done in $((SECONDS - t0)) s"
+  else
+    say "FAILED: lics bench $* --out $dir"
+    FAILED+=("$dir")
+  fi
+}
+
+if [ "$FULL" = 1 ]; then
+  OUT=$OUT/full
+  BARN_DIR=${BARN_DIR:-../shared/barn}
+  [ -d "$BARN_DIR" ] || { echo "bench.sh: FULL=1 needs the BARN worlds: BARN_DIR=$BARN_DIR is not a folder" >&2; exit 2; }
+  SPEEDS=${SPEEDS:-1.2,1.4,1.6,1.8,2.0}
+  TRIALS=${TRIALS:-3}
+  WORLD_ARGS=(--worlds "$BARN_DIR" --split test50)
+else
+  SPEEDS=${SPEEDS:-1.4,2.0}
+  TRIALS=${TRIALS:-1}
+  FAST_WORLDS=${FAST_WORLDS:-4}
+  if [ -n "${BARN_DIR:-}" ]; then
+    WORLD_ARGS=(--worlds "$BARN_DIR" --split test50 --limit "$FAST_WORLDS")
+  else
+    # generated worlds of the BARN distribution (seed far from any training world) written once, shared by all runs
+    lics worlds generate --out "$OUT/worlds" --count "$FAST_WORLDS" --seed 5000 >&2
+    WORLD_ARGS=(--worlds "$OUT/worlds" --split all)
+  fi
+fi
+mkdir -p "$OUT"
+
+if [ "${PERF:-1}" = 1 ]; then
+  say "lics perf --json > $OUT/perf.json"
+  if ! lics perf --json > "$OUT/perf.json"; then
+    say "FAILED: lics perf reported an error (see $OUT/perf.json)"
+    FAILED+=("perf")
+  fi
+fi
+
+HAVE_LICS=0
+if [ -f "$MODEL" ]; then
+  HAVE_LICS=1
+else
+  say "no $MODEL: no lics runs (train one with tools/reproduce.sh or 'lics train')"
+fi
+if [ -n "${POLICIES:-}" ]; then
+  MAIN=$POLICIES
+elif [ "$HAVE_LICS" = 1 ]; then
+  MAIN=lics,fsmt,dwa
+else
+  MAIN=fsmt,dwa
+fi
+LICS_OPT=()
+case ",$MAIN," in *,lics,*) LICS_OPT=(--policy-opt "lics:model=$MODEL") ;; esac
+
+COMMON=("${WORLD_ARGS[@]}" --trials "$TRIALS")
+RESULTS=("$OUT/static" "$OUT/astar")
+LABELS=()
+
+# Table I: static plan, speed sweep
+run_bench "$OUT/static" "${COMMON[@]}" --policy "$MAIN" "${LICS_OPT[@]}" --planner static --speeds "$SPEEDS"
+# Table II (and III): A* at 1.4 m/s
+run_bench "$OUT/astar" "${COMMON[@]}" --policy "$MAIN" "${LICS_OPT[@]}" --planner astar --speeds 1.4
+
+if [ "$HAVE_LICS" = 1 ]; then
+  # safety on vs off (off = the static run above), at 1.4 and 2.0 m/s
+  run_bench "$OUT/safety" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" --planner static \
+    --speeds 1.4,2.0 --safety on
+  RESULTS+=("$OUT/safety")
+fi
+
+if [ "$FULL" = 1 ]; then
+  ABLATIONS=${ABLATIONS:-lics_mlp=models/lics_mlp.pt,lics_rnn=models/lics_rnn.pt,lics_lstm=models/lics_lstm.pt,lics_sigma0=models/lics_sigma0.pt}
+  IFS=',' read -r -a ABL <<< "$ABLATIONS"
+  for item in "${ABL[@]}"; do
+    name=${item%%=*}
+    path=${item#*=}
+    if [ ! -f "$path" ]; then
+      say "ablation $name: no $path, skipped (train it with tools/reproduce.sh)"
+      continue
+    fi
+    run_bench "$OUT/ablation_$name" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$path" --planner static \
+      --speeds "$SPEEDS"
+    RESULTS+=("$OUT/ablation_$name")
+    LABELS+=(--label "$OUT/ablation_$name=$name")
+  done
+fi
+
+# the report over every run that produced results
+HAVE=()
+for d in "${RESULTS[@]}"; do
+  [ -s "$d/results.json" ] && HAVE+=("$d")
+done
+REPORT_LABELS=()
+for ((i = 0; i < ${#LABELS[@]}; i += 2)); do
+  dir=${LABELS[i + 1]%%=*}
+  [ -s "$dir/results.json" ] && REPORT_LABELS+=("${LABELS[i]}" "${LABELS[i + 1]}")
+done
+if [ ${#HAVE[@]} -eq 0 ]; then
+  say "no benchmark produced results; no report"
+  exit 1
+fi
+CARD_ARGS=()
+if [ "$FULL" = 1 ]; then
+  MODEL_CARD=${MODEL_CARD-models/MODEL_CARD.md}
+  [ -n "$MODEL_CARD" ] && CARD_ARGS=(--model-card "$MODEL_CARD" --section results)
+fi
+# the README's results section gets the headline (Table I + plot) when it has the markers
+if [ ${#CARD_ARGS[@]} -gt 0 ] && grep -q '<!-- BEGIN results -->' README.md 2>/dev/null; then
+  CARD_ARGS+=(--readme README.md)
+fi
+say "lics report --results ${HAVE[*]} ${REPORT_LABELS[*]} --out $OUT/report ${CARD_ARGS[*]}"
+if ! lics report --results "${HAVE[@]}" "${REPORT_LABELS[@]}" --out "$OUT/report" "${CARD_ARGS[@]}"; then
+  FAILED+=("report")
+fi
+
+if [ ${#FAILED[@]} -gt 0 ]; then
+  say "make bench: FAILED: ${FAILED[*]}"
+  exit 1
+fi
+say "make bench: done; tables in $OUT/report/tables.md, numbers in $OUT/report/report.json"

@@ -1,0 +1,163 @@
+"""``lics bench``: benchmark policies over a split of worlds and a sweep of max speeds.
+
+Examples::
+
+    lics bench --worlds ../shared/barn --split test50 --policy fsmt,dwa --planner static \\
+        --speeds 1.2,1.4,1.6,1.8,2.0 --trials 3 --workers 2 --out build/bench/static
+    lics bench --worlds ../shared/barn --policy fsmt --planner astar --speeds 1.4 --out build/bench/astar
+    lics bench --policy lics --policy-opt model=models/lics.pt --out build/bench/lics --safety on
+    lics bench --fast --out build/bench/fast          # generated worlds, a handful of them, 1 trial (CI)
+
+Without ``--worlds`` the split's worlds are generated into ``OUT/worlds`` (world N = ``generate_world(
+WORLD_SEED + N)``, as ``lics worlds generate``), so the benchmark runs without the BARN folder.
+``--policy-opt KEY=VALUE`` goes to every policy, ``--policy-opt POLICY:KEY=VALUE`` to one.
+Writes ``OUT/results.json``, ``OUT/out.txt``, ``OUT/summary.md`` and ``OUT/{success,time,score}.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import shlex
+import sys
+from typing import Any, Dict, List, Sequence
+
+__all__ = ["add_arguments", "command_argv", "parse_policy_options", "run"]
+
+
+def _csv(s: str) -> List[str]:
+    return [x.strip() for x in s.split(",") if x.strip()]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--worlds", help="BARN world folder (default: generate the split's worlds into OUT/worlds)")
+    parser.add_argument("--split", default="test50", help="split: test50, train, all, 0-9, 3,5,7")
+    parser.add_argument("--policy", default="fsmt", help="comma-separated policies, e.g. fsmt,dwa,lics (default fsmt)")
+    parser.add_argument("--planner", default="static", help="comma-separated planners: static, astar (default static)")
+    parser.add_argument("--speeds", default="1.2,1.4,1.6,1.8,2.0", help="comma-separated max speeds, m/s")
+    parser.add_argument("--trials", type=int, default=3, help="trials per world and setting (default 3)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    parser.add_argument("--out", default="build/bench", help="output folder (default build/bench)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed of the trial seeds (default 0)")
+    parser.add_argument("--world-seed", type=int, default=0, help="seed of generated worlds (default 0)")
+    parser.add_argument("--max-w", type=float, default=3.14, help="max turn rate, rad/s (default 3.14)")
+    parser.add_argument("--exec-noise", type=float, default=0.0, help="σ of the execution noise (default 0)")
+    parser.add_argument("--timeout", type=float, default=100.0, help="trial timeout, s of simulated time")
+    parser.add_argument("--safety", choices=("on", "off"), default="off", help="lics.safety.SafetyCheck filter")
+    parser.add_argument(
+        "--policy-opt",
+        action="append",
+        default=[],
+        metavar="[POLICY:]KEY=VALUE",
+        help="policy option (repeatable), e.g. model=PATH or lics:model=PATH",
+    )
+    parser.add_argument("--planner-opt", action="append", default=[], metavar="KEY=VALUE", help="planner option")
+    parser.add_argument("--limit", type=int, help="run only the first N worlds of the split")
+    parser.add_argument("--fast", action="store_true", help="a handful of worlds (4), 1 trial: a smoke benchmark")
+    parser.add_argument("--store-trajectories", action="store_true", help="keep trajectories in results.json")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def parse_policy_options(items: Sequence[str], policies: Sequence[str]) -> Dict[str, Dict[str, Any]]:
+    """``["model=m.pt", "fsmt:lookahead=1"]`` → ``{policy: {key: value}}`` (unprefixed → every policy)."""
+    from lics.commands.sim import parse_options
+
+    out: Dict[str, Dict[str, Any]] = {p: {} for p in policies}
+    for item in items:
+        key, _, _ = item.partition("=")
+        target, sep, _ = key.partition(":")
+        if sep:
+            if target not in out:
+                raise ValueError("--policy-opt %r names policy %r, which is not run (%s)" % (item, target, policies))
+            out[target].update(parse_options([item[len(target) + 1 :]]))
+        else:
+            for p in out:
+                out[p].update(parse_options([item]))
+    return {p: o for p, o in out.items() if o}
+
+
+def command_argv(args: argparse.Namespace) -> List[str]:
+    """The ``lics bench`` command line equivalent to ``args`` (every option spelled out), for results.json."""
+    argv = ["lics", "bench"]
+    if args.worlds:
+        argv += ["--worlds", args.worlds]
+    argv += ["--split", args.split, "--policy", args.policy, "--planner", args.planner, "--speeds", args.speeds]
+    argv += ["--trials", str(args.trials), "--workers", str(args.workers), "--out", args.out]
+    argv += ["--seed", str(args.seed), "--max-w", repr(args.max_w), "--exec-noise", repr(args.exec_noise)]
+    argv += ["--timeout", repr(args.timeout), "--safety", args.safety]
+    if not args.worlds:
+        argv += ["--world-seed", str(args.world_seed)]
+    for item in args.policy_opt:
+        argv += ["--policy-opt", item]
+    for item in args.planner_opt:
+        argv += ["--planner-opt", item]
+    if args.limit:
+        argv += ["--limit", str(args.limit)]
+    if args.fast:
+        argv.append("--fast")
+    if args.store_trajectories:
+        argv.append("--store-trajectories")
+    return argv
+
+
+def run(args: argparse.Namespace) -> int:
+    from lics.bench import FAST_WORLDS, BenchConfig, BenchError, run_bench, write_outputs
+    from lics.commands.sim import parse_options
+    from lics.executor import make_executor
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        policies = tuple(_csv(args.policy))
+        planners = tuple(_csv(args.planner))
+        speeds = tuple(float(s) for s in _csv(args.speeds))
+        limit = args.limit
+        trials = args.trials
+        if args.fast:
+            limit = min(limit or FAST_WORLDS, FAST_WORLDS)
+            trials = 1
+        config = BenchConfig(
+            worlds=args.worlds,
+            split=args.split,
+            policies=policies,
+            planners=planners,
+            speeds=speeds,
+            trials=trials,
+            seed=args.seed,
+            max_w=args.max_w,
+            exec_noise=args.exec_noise,
+            trial_timeout=args.timeout,
+            safety=args.safety == "on",
+            policy_options=parse_policy_options(args.policy_opt, policies),
+            planner_options=parse_options(args.planner_opt),
+            max_worlds=limit,
+            world_seed=args.world_seed,
+            generated_dir=None if args.worlds else os.path.join(args.out, "worlds"),
+            store_trajectories=args.store_trajectories,
+        )
+        executor = make_executor(args.workers)
+        try:
+            result = run_bench(config, executor=executor, progress=not args.no_progress)
+        finally:
+            executor.close()
+    except (BenchError, ValueError) as exc:
+        print("lics bench: %s" % exc, file=sys.stderr)
+        return 2
+    argv = command_argv(args)
+    paths = write_outputs(result, args.out, command=" ".join(shlex.quote(a) for a in argv), argv=argv)
+    for a in result.aggregates:
+        print(
+            "%-6s %-6s %.1f m/s  success %5.1f %%  collision %5.1f %%  timeout %5.1f %%  avg_time %s  avg_score %.4f"
+            % (
+                a["policy"],
+                a["planner"],
+                a["max_v"],
+                100 * a["success"],
+                100 * a["collision"],
+                100 * a["timeout"],
+                "%.2f s" % a["avg_time"] if a["avg_time"] is not None else "–",
+                a["avg_score"],
+            )
+        )
+    print("wrote %s (%d trials, %.0f s)" % (paths["results"], len(result.trials), result.wall_time))
+    return 0

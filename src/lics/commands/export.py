@@ -1,0 +1,90 @@
+"""``lics export``: a checkpoint to ONNX and/or TorchScript for a CPU-only robot computer.
+
+Examples::
+
+    lics export --model models/lics.pt --onnx                 # writes models/lics.onnx
+    lics export --model models/lics.pt --onnx out/lics.onnx --torchscript out/lics.ts --bench
+
+The ONNX file carries the checkpoint's digest in its metadata; ``make_lics`` uses a matching ``NAME.onnx`` next
+to ``NAME.pt`` instead of exporting in memory. Inputs: ``scan`` (B, H) float32 cleaned ranges in metres,
+``goal`` (B, 2) float32 unit vector; output ``action`` (B, 2) normalised (v, ω) (multiply by the checkpoint's
+action scales).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--model", default="models/lics.pt", help="checkpoint (default models/lics.pt)")
+    parser.add_argument("--onnx", nargs="?", const="", default=None, metavar="PATH",
+                        help="write ONNX (default path: the checkpoint's with .onnx)")
+    parser.add_argument("--torchscript", nargs="?", const="", default=None, metavar="PATH",
+                        help="write frozen TorchScript (default path: the checkpoint's with .ts)")
+    parser.add_argument("--dynamic-batch", action="store_true",
+                        help="export the batched graph (inputs (B, H), (B, 2)); default: the faster batch-1 graph")
+    parser.add_argument("--bench", action="store_true", help="time batch-1 inference of each back-end (1 thread)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+
+    from lics.learning.checkpoint import CheckpointError, load_checkpoint
+    from lics.learning.export import (
+        ExportError,
+        OnnxRunner,
+        TorchRunner,
+        TorchScriptRunner,
+        export_onnx,
+        export_torchscript,
+        inference_graph,
+        time_runner,
+    )
+
+    if args.onnx is None and args.torchscript is None and not args.bench:
+        args.onnx = ""
+    stem = os.path.splitext(args.model)[0]
+    out = {"model": args.model}
+    try:
+        ck = load_checkpoint(args.model)
+        beams = ck.config.beams
+        runners = [TorchRunner(ck.model, beams)]
+        graph, batch1 = (ck.model, False) if args.dynamic_batch else inference_graph(ck.model)
+        out["batch"] = "1" if batch1 else "dynamic"
+        if args.onnx is not None:
+            path = args.onnx or stem + ".onnx"
+            data = export_onnx(graph, beams, path=path, dynamic_batch=not batch1,
+                               metadata={"lics_checkpoint_digest": ck.digest, "arch": ck.config.arch,
+                                         "batch": out["batch"],
+                                         "max_v": repr(ck.max_v), "max_w": repr(ck.max_w),
+                                         "beams": str(beams), "laser_clip": repr(ck.input_spec.laser_clip),
+                                         "lookahead": repr(ck.input_spec.lookahead)})
+            out["onnx"] = path
+            runners.append(OnnxRunner(None, beams, onnx_bytes=data))
+        if args.torchscript is not None:
+            path = args.torchscript or stem + ".ts"
+            module = export_torchscript(graph, beams, path=path)
+            out["torchscript"] = path
+            runners.append(TorchScriptRunner(ck.model, beams, module=module, batch1=batch1))
+        elif args.bench:
+            runners.append(TorchScriptRunner(ck.model, beams))
+        if args.bench:
+            if args.onnx is None:
+                runners.append(OnnxRunner(ck.model, beams))
+            torch.set_num_threads(1)
+            out["bench_us_p50"] = {}
+            for r in runners:
+                us = time_runner(r, beams, calls=2000)
+                out["bench_us_p50"][r.name] = round(float(np.median(us)), 1)
+    except (CheckpointError, ExportError) as exc:
+        print("lics export: %s" % exc, file=sys.stderr)
+        return 2
+    print(json.dumps(out, indent=1, sort_keys=True))
+    return 0

@@ -1,0 +1,69 @@
+"""``lics record``: expert demonstrations with noise injection, one ROS 1 bag per successful trial.
+
+Examples::
+
+    lics worlds generate --out data/worlds --count 100           # or use the BARN folder
+    lics record --expert fsmt --noise 0.25 --worlds data/worlds --split all --trials 2 --workers 2 --out data/demos
+    lics record --worlds ../shared/barn --split train --out data/barn_demos      # the paper's 250 training worlds
+
+Re-running the same command continues an interrupted recording (existing bags are skipped). Prints a JSON
+summary (attempts by outcome, bags written, trials per minute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--worlds", required=True, help="world folder (BARN layout: world_files/, path_files/)")
+    parser.add_argument("--split", default="train",
+                        help="worlds to record: train, test50, all, '3,5,7', '0-9' (default train)")
+    parser.add_argument("--out", required=True, help="output folder for the bags")
+    parser.add_argument("--expert", default="fsmt", help="expert policy (default fsmt)")
+    parser.add_argument("--noise", type=float, default=0.25, help="σ of the execution noise on v and ω (default 0.25)")
+    parser.add_argument("--trials", type=int, default=2, help="successful trials kept per world (default 2)")
+    parser.add_argument("--max-attempts", type=int, default=8, help="trials tried per world at most (default 8)")
+    parser.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1),
+                        help="parallel processes (default: all cores)")
+    parser.add_argument("--max-v", type=float, default=2.0, help="max forward speed, m/s (default 2.0)")
+    parser.add_argument("--max-w", type=float, default=3.14, help="max turn rate, rad/s (default 3.14)")
+    parser.add_argument("--lookahead", type=float, default=2.0, help="local goal distance L, m (default 2.0)")
+    parser.add_argument("--planner", default="astar", help="global planner (default astar)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    parser.add_argument("--timeout", type=float, default=100.0, help="trial timeout, s (default 100)")
+    parser.add_argument("--compression", default="none", choices=["none", "bz2"], help="bag compression")
+    parser.add_argument("--opt", action="append", default=[], metavar="KEY=VALUE",
+                        help="expert option (repeatable)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from lics.commands.sim import parse_options
+    from lics.data.record import RecordConfig, RecordError, record
+    from lics.world import WorldError, split_indices
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        config = RecordConfig(
+            expert=args.expert, noise=args.noise, max_v=args.max_v, max_w=args.max_w, lookahead=args.lookahead,
+            planner=args.planner, trials=args.trials, max_attempts=args.max_attempts, seed=args.seed,
+            timeout=args.timeout, compression=args.compression, expert_options=parse_options(args.opt),
+        ).check()
+        indices = split_indices(args.split, args.worlds)
+        summary = record(args.worlds, indices, args.out, config, workers=max(1, args.workers),
+                         progress=not args.no_progress)
+    except (RecordError, WorldError, ValueError) as exc:
+        print("lics record: %s" % exc, file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lics record: interrupted; finished bags are kept, re-run to continue", file=sys.stderr)
+        return 130
+    print(json.dumps(summary, indent=1, sort_keys=True))
+    return 0 if not summary["world_errors"] else 1

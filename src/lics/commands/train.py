@@ -1,0 +1,75 @@
+"""``lics train``: behaviour cloning of the demonstrations (LiCS Transformer or an ablation).
+
+Examples::
+
+    lics train --data data/demos --arch transformer --epochs 30 --out models/lics.pt
+    lics train --data data/demos.npz --arch lstm --epochs 30 --out models/lstm.pt
+    lics train --data data/demos --epochs 30 --out models/lics.pt --resume        # continue an interrupted run
+
+Writes the best checkpoint to ``--out`` and, next to it, ``NAME.last.pt`` (resume state), ``NAME.log.json``
+and ``NAME.loss.png``; prints the JSON summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+from lics.commands.dataset import add_reader_arguments, reader_config
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", required=True, help="bag folder, one bag, or a .npz from `lics dataset`")
+    parser.add_argument("--out", required=True, help="best checkpoint, e.g. models/lics.pt")
+    parser.add_argument("--arch", default="transformer", choices=["transformer", "mlp", "rnn", "lstm"])
+    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--lr", type=float, default=1e-3, help="peak learning rate (default 1e-3)")
+    parser.add_argument("--weight-decay", type=float, default=0.01)
+    parser.add_argument("--schedule", default="onecycle", choices=["onecycle", "cosine", "constant"])
+    parser.add_argument("--val-frac", type=float, default=0.1, help="fraction of worlds held out (default 0.1)")
+    parser.add_argument("--split-by", default="world", choices=["world", "bag"])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: all cores)")
+    parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    parser.add_argument("--resume", action="store_true", help="continue from NAME.last.pt")
+    parser.add_argument("--model-opt", action="append", default=[], metavar="KEY=VALUE",
+                        help="ModelConfig field (repeatable), e.g. d_model=64 dropout=0.1")
+    parser.add_argument("--workers", type=int, default=1, help="bag reader processes")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_reader_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from lics.commands.sim import parse_options
+    from lics.data.reader import ReaderError, load_dataset
+    from lics.learning.checkpoint import CheckpointError
+    from lics.learning.models import ModelConfig, ModelError
+    from lics.learning.train import TrainConfig, TrainError, train
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        opts = parse_options(args.model_opt)
+        if "mlp_hidden" in opts and isinstance(opts["mlp_hidden"], str):
+            opts["mlp_hidden"] = tuple(int(x) for x in opts["mlp_hidden"].split("x"))
+        mc = ModelConfig.from_dict({**ModelConfig(arch=args.arch).to_dict(), **opts})
+        tc = TrainConfig(epochs=args.epochs, batch=args.batch, lr=args.lr, weight_decay=args.weight_decay,
+                         schedule=args.schedule, val_frac=args.val_frac, split_by=args.split_by, seed=args.seed,
+                         threads=args.threads, device=args.device).check()
+        ds = load_dataset(args.data, reader_config(args), workers=max(1, args.workers),
+                          progress=not args.no_progress)
+        summary = train(ds, args.out, mc, tc, resume=args.resume, progress=not args.no_progress,
+                        lookahead=args.lookahead)
+    except (ReaderError, ModelError, TrainError, CheckpointError, ValueError) as exc:
+        print("lics train: %s" % exc, file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lics train: interrupted; finished epochs are saved, continue with --resume", file=sys.stderr)
+        return 130
+    summary.pop("history", None)
+    print(json.dumps(summary, indent=1, sort_keys=True))
+    return 0

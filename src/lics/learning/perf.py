@@ -1,0 +1,139 @@
+"""Micro-benchmarks of the learned policy for ``lics perf``.
+
+- ``lics_infer_us_p50`` / ``lics_infer_us_p99``: latency of one batch-1 network evaluation (cleaned scan +
+  goal -> normalised action) on one thread with the fastest back-end, µs; ``lics_infer_backend`` names it,
+  ``lics_infer_eager_ratio`` is eager torch's p50 divided by it, ``lics_infer_us_p50_<backend>`` gives each.
+  Back-ends are timed in interleaved rounds so a busy machine penalises them alike.
+- ``lics_act_us_p50``: a whole ``LicsPolicy.act()`` (input building with local goal + cleaning + the network),
+  µs, with the chosen back-end.
+- ``train_samples_per_s``: training throughput of the default Transformer (batch 256, AdamW, dropout, grad
+  clipping, all cores), samples/s of wall time, on synthetic data.
+
+The network is ``models/lics.pt`` when it exists (``lics_infer_model``), else a randomly initialised default
+model (same cost).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from typing import Any, Dict
+
+import numpy as np
+import torch
+
+__all__ = ["measure", "measure_inference", "measure_training"]
+
+DEFAULT_CHECKPOINT = "models/lics.pt"
+
+
+def _model():
+    from lics.learning.checkpoint import load_checkpoint
+    from lics.learning.models import ModelConfig, build_model
+
+    if os.path.exists(DEFAULT_CHECKPOINT):
+        ck = load_checkpoint(DEFAULT_CHECKPOINT)
+        return ck.model, DEFAULT_CHECKPOINT
+    torch.manual_seed(0)
+    cfg = ModelConfig()
+    model = build_model(cfg).eval()
+    return model, "random-init"
+
+
+def measure_inference(quick: bool = False) -> Dict[str, Any]:
+    from lics.learning.export import AUTO_ORDER, available_backends, make_runner, time_runner
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        model, name = _model()
+        beams = model.cfg.beams
+        runners = {b: make_runner(model, beams, backend=b) for b in available_backends()}
+        rounds, calls = (3, 300) if quick else (6, 1000)
+        lat: Dict[str, list] = {b: [] for b in runners}
+        for _ in range(rounds):
+            for b, r in runners.items():
+                lat[b].append(time_runner(r, beams, calls=calls, warmup=50))
+        p50 = {b: float(np.median(np.concatenate(v))) for b, v in lat.items()}
+        best = min(p50, key=p50.get)
+        us = np.concatenate(lat[best])
+        out: Dict[str, Any] = {
+            "lics_infer_us_p50": round(p50[best], 1),
+            "lics_infer_us_p99": round(float(np.percentile(us, 99)), 1),
+            "lics_infer_backend": best,
+            "lics_infer_eager_ratio": round(p50["torch"] / p50[best], 2),
+            "lics_infer_model": name,
+            "lics_infer_auto_order": ",".join(AUTO_ORDER),
+        }
+        for b, v in p50.items():
+            out["lics_infer_us_p50_%s" % b] = round(v, 1)
+        out["lics_act_us_p50"] = round(_act_latency(model, runners[best], 300 if quick else 2000), 1)
+        return out
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _act_latency(model, runner, calls: int) -> float:
+    from lics.data.features import InputSpec
+    from lics.learning.checkpoint import load_checkpoint, save_checkpoint
+    from lics.learning.policy import LicsPolicy
+    from lics.types import Observation, Path, Pose2D, Scan
+
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "m.pt")
+        save_checkpoint(path, model, model.cfg, InputSpec(), 2.0, 3.14)
+        ck = load_checkpoint(path)
+    policy = LicsPolicy(ck, runner, 2.0, 3.14)
+    rng = np.random.default_rng(0)
+    plan = Path(np.stack([np.zeros(200), np.linspace(0.0, 10.0, 200)], 1))
+    obs = [Observation(scan=Scan(np.where(rng.random(720) < 0.3, np.inf, rng.random(720) * 8.0)),
+                       pose=Pose2D(0.0, 0.1 * i, 1.57), plan=plan) for i in range(32)]
+    for i in range(50):
+        policy.act(obs[i % 32])
+    t = np.empty(calls)
+    for i in range(calls):
+        t0 = time.perf_counter()
+        policy.act(obs[i % 32])
+        t[i] = time.perf_counter() - t0
+    return float(np.median(t) * 1e6)
+
+
+def measure_training(quick: bool = False, batch: int = 256) -> Dict[str, Any]:
+    from lics.learning import fused
+    from lics.learning.dataset import TensorData, batches, synthetic_dataset
+    from lics.learning.models import ModelConfig, build_model
+    from lics.learning.train import TrainConfig, make_optimizer, train_step
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(os.cpu_count() or 1)
+    try:
+        ds = synthetic_dataset(batch * (8 if quick else 24))
+        data = TensorData.from_dataset(ds, ds.action_scale())
+        torch.manual_seed(0)
+        model = build_model(ModelConfig()).train()
+        opt = make_optimizer(model, TrainConfig())
+        fused.set_threads(torch.get_num_threads())
+        fused.warmup()
+        fused.seed(0)
+        gen = torch.Generator().manual_seed(0)
+        warm = 2
+        seen, t0 = 0, None
+        for i, (s, g, y) in enumerate(batches(data, batch, shuffle=True, generator=gen, drop_last=True)):
+            if i == warm:
+                t0 = time.perf_counter()
+            train_step(model, opt, s, g, y, 1e-3, 1.0)
+            if i >= warm:
+                seen += s.shape[0]
+        wall = time.perf_counter() - t0
+        return {"train_samples_per_s": round(seen / wall, 1), "train_batch": batch,
+                "train_threads": torch.get_num_threads()}
+    finally:
+        torch.set_num_threads(threads)
+
+
+def measure(quick: bool = False) -> Dict[str, Any]:
+    """All learning benchmarks (about 5 s quick, 20 s full)."""
+    out = measure_inference(quick)
+    out.update(measure_training(quick))
+    return out

@@ -1,0 +1,186 @@
+"""``LicsPolicy``: the learned local planner behind the :class:`lics.policies.Policy` protocol.
+
+Built from a checkpoint path alone: the file says which network to build, how many beams it takes, the laser
+clip and lookahead it was trained with, and the action scales. ``act()`` builds the input with the same code as
+the dataset (:func:`lics.data.features.model_input`), runs the fastest inference back-end, de-normalises by the
+checkpoint's scales and clips to the trial's limits. It never raises: bad input gives ``STOP`` and a log line.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import threading
+from typing import Any, Dict, Optional, Tuple
+
+import numpy as np
+
+from lics.data.features import FeatureError, InputSpec, model_input
+from lics.learning.checkpoint import Checkpoint, CheckpointError, load_checkpoint
+from lics.learning.export import ExportError, make_runner
+from lics.types import STOP, Action, Observation
+
+__all__ = ["DEFAULT_MODEL", "LicsPolicy", "LicsPolicyError", "make_lics", "resolve_model_path"]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_MODEL = "models/lics.pt"
+ACTION_MODES = ("clip", "scale")
+
+_cache_lock = threading.Lock()
+_cache: Dict[Tuple[str, float, str, str], Tuple[Checkpoint, Any]] = {}
+
+
+class LicsPolicyError(ValueError):
+    """Invalid options for the LiCS policy (the checkpoint's own errors are :class:`CheckpointError`)."""
+
+
+class LicsPolicy:
+    """The LiCS network as a :class:`~lics.policies.Policy`.
+
+    Args:
+        checkpoint: a loaded checkpoint.
+        runner: its inference back-end (see :func:`lics.learning.export.make_runner`).
+        max_v: the trial's forward-speed limit, m/s.
+        max_w: the trial's turn-rate limit, rad/s.
+        lookahead: L in metres; ``None`` uses the checkpoint's (2 m in simulation, 1 m on the real Jackal).
+        action_mode: ``clip`` de-normalises with the checkpoint's scales and clips to the trial limits;
+            ``scale`` de-normalises with the trial limits (a slower trial then scales the whole action).
+    """
+
+    name = "lics"
+
+    def __init__(self, checkpoint: Checkpoint, runner: Any, max_v: float, max_w: float,
+                 lookahead: Optional[float] = None, action_mode: str = "clip") -> None:
+        if action_mode not in ACTION_MODES:
+            raise LicsPolicyError("action_mode=%r must be one of %s" % (action_mode, ", ".join(ACTION_MODES)))
+        self.checkpoint = checkpoint
+        self.runner = runner
+        self.max_v = float(max_v)
+        self.max_w = float(max_w)
+        spec = checkpoint.input_spec
+        self.spec = InputSpec(spec.beams, spec.laser_clip, float(lookahead) if lookahead else spec.lookahead).check()
+        if action_mode == "scale":
+            self._scale = (self.max_v, self.max_w)
+        else:
+            self._scale = (checkpoint.max_v, checkpoint.max_w)
+        self.backend = getattr(runner, "name", "?")
+        self.errors = 0
+        self._warned = set()
+
+    def reset(self) -> None:
+        pass
+
+    def _warn(self, key: str, msg: str, *args: Any) -> None:
+        self.errors += 1
+        if key not in self._warned:  # once per kind of problem, not 20 times a second
+            self._warned.add(key)
+            log.warning(msg + " (further occurrences counted in LicsPolicy.errors)", *args)
+
+    def act(self, obs: Observation) -> Action:
+        try:
+            scan = obs.scan
+            x = model_input(scan.ranges, scan.spec.range_min, scan.spec.range_max, obs.plan, obs.pose, self.spec)
+        except (FeatureError, ValueError, TypeError, AttributeError) as exc:
+            self._warn("input", "LiCS: cannot build the model input (%s); stopping", exc)
+            return STOP
+        if not x.valid:
+            self._warn("plan", "LiCS: no usable global plan yet (plan=%s); stopping",
+                       None if obs.plan is None else "%d points" % len(obs.plan))
+            return STOP
+        try:
+            out = self.runner.run(x.scan.reshape(1, -1), x.goal.reshape(1, 2))
+            vn, wn = float(out[0, 0]), float(out[0, 1])
+        except Exception as exc:  # a back-end failure must stop the robot, not crash the node
+            self._warn("infer", "LiCS: inference failed on back-end %s (%s); stopping", self.backend, exc)
+            return STOP
+        if not (math.isfinite(vn) and math.isfinite(wn)):
+            self._warn("nan", "LiCS: network output is not finite (%r, %r); stopping", vn, wn)
+            return STOP
+        v = min(self.max_v, max(-self.max_v, vn * self._scale[0]))
+        w = min(self.max_w, max(-self.max_w, wn * self._scale[1]))
+        return Action(v, w)
+
+    def act_batch(self, scans: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Raw network on prepared inputs ``scans`` (B, H), ``goals`` (B, 2) -> SI actions (B, 2), unclipped."""
+        out = self.runner.run(np.ascontiguousarray(scans, np.float32), np.ascontiguousarray(goals, np.float32))
+        return out * np.array(self._scale, dtype=np.float32)
+
+
+_PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
+
+
+def resolve_model_path(path: str) -> str:
+    """``path`` as given when it exists; a relative path missing from the working directory is looked up in the
+    package root (so ``models/lics.pt`` works from any directory, e.g. under roslaunch)."""
+    if os.path.isabs(path) or os.path.exists(path):
+        return path
+    alt = os.path.join(_PACKAGE_ROOT, path)
+    return alt if os.path.exists(alt) else path
+
+
+def _load_cached(path: str, backend: str, expect_arch: Optional[str]) -> Tuple[Checkpoint, Any]:
+    """Loads a checkpoint and builds its runner once per process (a benchmark builds a policy per trial)."""
+    try:
+        mtime = os.path.getmtime(path)
+    except OSError:
+        mtime = -1.0
+    key = (os.path.abspath(path), mtime, backend, expect_arch or "")
+    with _cache_lock:
+        hit = _cache.get(key)
+    if hit is not None:
+        return hit
+    ckpt = load_checkpoint(path, expect_arch=expect_arch)
+    onnx_bytes = _sidecar_onnx(path, ckpt.digest) if backend in ("auto", "onnx") else None
+    try:
+        runner = make_runner(ckpt.model, ckpt.config.beams, backend=backend, onnx_bytes=onnx_bytes)
+    except ExportError as exc:
+        raise CheckpointError("%s: inference back-end %r: %s" % (path, backend, exc)) from None
+    with _cache_lock:
+        _cache[key] = (ckpt, runner)
+    return ckpt, runner
+
+
+def _sidecar_onnx(path: str, digest: str) -> Optional[bytes]:
+    """The ``.onnx`` written by ``lics export`` next to the checkpoint, if it was exported from this very file."""
+    onnx_path = os.path.splitext(path)[0] + ".onnx"
+    if not os.path.exists(onnx_path):
+        return None
+    try:
+        import onnx
+
+        proto = onnx.load(onnx_path)
+        props = {p.key: p.value for p in proto.metadata_props}
+    except Exception as exc:  # a broken sidecar is ignored: we export in memory instead
+        log.warning("ignoring unreadable %s: %s", onnx_path, exc)
+        return None
+    if props.get("lics_checkpoint_digest") != digest:
+        log.info("ignoring %s: exported from another checkpoint", onnx_path)
+        return None
+    with open(onnx_path, "rb") as f:
+        return f.read()
+
+
+def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: str = "auto",
+              lookahead: Optional[float] = None, action_mode: str = "clip", arch: Optional[str] = None,
+              **options: Any) -> LicsPolicy:
+    """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
+
+    Args:
+        max_v: the trial's speed limit, m/s.
+        max_w: the trial's turn-rate limit, rad/s.
+        model: checkpoint path.
+        backend: ``auto`` (fastest available), ``onnx``, ``torchscript`` or ``torch``.
+        lookahead: override of the checkpoint's L, m.
+        action_mode: ``clip`` or ``scale`` (see :class:`LicsPolicy`).
+        arch: when given, the checkpoint must be of this architecture.
+
+    Raises:
+        CheckpointError: the checkpoint is missing, corrupt, tampered or of another architecture.
+        LicsPolicyError: unknown options.
+    """
+    if options:
+        raise LicsPolicyError("unknown options for the lics policy: %s" % ", ".join(sorted(options)))
+    ckpt, runner = _load_cached(resolve_model_path(str(model)), backend, arch)
+    return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode)

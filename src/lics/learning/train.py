@@ -1,0 +1,356 @@
+"""Behaviour-cloning trainer: MSE on normalised actions, AdamW, warm-up + one-cycle/cosine schedule.
+
+Outputs next to ``out`` (e.g. ``models/lics.pt``):
+
+- ``lics.pt``        the best checkpoint so far (lowest validation loss; training loss without a validation set)
+- ``lics.last.pt``   the state after the latest epoch (weights, optimiser, schedule position, history, RNG) for
+                     ``--resume``
+- ``lics.log.json``  per-epoch history (losses, lr, samples/s) and the final summary
+- ``lics.loss.png``  the loss curves
+
+Every file is written to ``NAME.tmp`` and renamed, so an interrupted run loses at most the epoch in progress;
+``--resume`` continues from ``.last.pt`` and, being seeded per epoch (shuffling, dropout), gives the same result
+as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from lics.data.features import InputSpec
+from lics.data.reader import DemoDataset
+from lics.learning import fused
+from lics.learning.checkpoint import CheckpointError, read_resume_state, save_checkpoint
+from lics.learning.dataset import TensorData, batches
+from lics.learning.models import ModelConfig, build_model, count_parameters
+
+__all__ = ["SCHEDULES", "TrainConfig", "TrainError", "evaluate", "lr_at", "output_paths", "make_optimizer", "train", "train_step"]
+
+log = logging.getLogger(__name__)
+
+SCHEDULES = ("onecycle", "cosine", "constant")
+
+
+class TrainError(ValueError):
+    """Invalid training settings, or a resume that does not match the run."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings.
+
+    Attributes:
+        epochs: passes over the training set.
+        batch: samples per step.
+        lr: peak learning rate (AdamW).
+        weight_decay: AdamW decoupled weight decay.
+        schedule: ``onecycle`` (linear warm-up to ``lr`` over ``warmup`` of the steps, then cosine to lr/1000),
+            ``cosine`` (the same with a linear warm-up of ``warmup``... to lr/100), or ``constant``.
+        warmup: fraction of all steps used for warm-up.
+        grad_clip: global gradient-norm clip (0 disables).
+        val_frac: fraction of the worlds (or bags) held out for validation.
+        split_by: ``world`` or ``bag``.
+        seed: seeds the initialisation, the split, the shuffling and the dropout masks.
+        threads: torch CPU threads (0 = every core).
+        device: ``auto`` (CUDA when present), ``cpu`` or ``cuda``.
+        val_batch: batch size for validation.
+    """
+
+    epochs: int = 30
+    batch: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 0.01
+    schedule: str = "onecycle"
+    warmup: float = 0.05
+    grad_clip: float = 1.0
+    val_frac: float = 0.1
+    split_by: str = "world"
+    seed: int = 0
+    threads: int = 0
+    device: str = "auto"
+    val_batch: int = 4096
+
+    def check(self) -> TrainConfig:
+        if self.epochs < 1 or self.batch < 1 or self.val_batch < 1:
+            raise TrainError("epochs=%d, batch=%d, val_batch=%d must be >= 1" % (self.epochs, self.batch,
+                                                                                  self.val_batch))
+        if not (self.lr > 0 and math.isfinite(self.lr)) or self.weight_decay < 0:
+            raise TrainError("lr=%r must be > 0 and weight_decay=%r >= 0" % (self.lr, self.weight_decay))
+        if self.schedule not in SCHEDULES:
+            raise TrainError("schedule %r: use one of %s" % (self.schedule, ", ".join(SCHEDULES)))
+        if not 0.0 <= self.warmup < 1.0 or not 0.0 <= self.val_frac < 1.0:
+            raise TrainError("warmup=%r and val_frac=%r must be in [0, 1)" % (self.warmup, self.val_frac))
+        if self.split_by not in ("world", "bag"):
+            raise TrainError("split_by %r: use world or bag" % (self.split_by,))
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise TrainError("device %r: use auto, cpu or cuda" % (self.device,))
+        if self.grad_clip < 0 or self.threads < 0:
+            raise TrainError("grad_clip and threads must be >= 0")
+        return self
+
+
+def lr_at(step: int, total: int, config: TrainConfig) -> float:
+    """Learning rate of optimiser step ``step`` (0-based) out of ``total``."""
+    if config.schedule == "constant" or total <= 1:
+        return config.lr
+    warm = int(round(config.warmup * total))
+    if step < warm:
+        return config.lr * (step + 1) / warm
+    floor = config.lr / (1000.0 if config.schedule == "onecycle" else 100.0)
+    frac = (step - warm) / max(1, total - warm - 1)
+    return floor + 0.5 * (config.lr - floor) * (1.0 + math.cos(math.pi * min(1.0, frac)))
+
+
+def output_paths(out: str) -> Dict[str, str]:
+    """The files a run writes next to ``out``."""
+    stem = out[:-3] if out.endswith(".pt") else out
+    return {"best": out, "last": stem + ".last.pt", "log": stem + ".log.json", "png": stem + ".loss.png"}
+
+
+def _atomic_json(path: str, obj: Any) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=1, sort_keys=True)
+    os.replace(tmp, path)
+
+
+def _plot(history: List[Dict[str, Any]], path: str, title: str) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:  # pragma: no cover
+        log.warning("matplotlib missing: no loss plot")
+        return
+    ep = [h["epoch"] for h in history]
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    ax.plot(ep, [h["train_loss"] for h in history], "o-", label="train")
+    if any(h.get("val_loss") is not None for h in history):
+        ax.plot(ep, [h.get("val_loss") for h in history], "s-", label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (normalised v, ω)")
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise TrainError("device cuda requested but torch sees no CUDA device")
+    return torch.device(name)
+
+
+@torch.no_grad()
+def evaluate(model: torch.nn.Module, data: TensorData, batch: int = 4096) -> Tuple[float, float, float]:
+    """Mean squared error on normalised actions: (both, v only, ω only)."""
+    if len(data) == 0:
+        return float("nan"), float("nan"), float("nan")
+    was = model.training
+    model.eval()
+    se = torch.zeros(2, dtype=torch.float64)
+    for scan, goal, target in batches(data, batch, shuffle=False):
+        out = model(scan, goal).float()
+        se += ((out - target) ** 2).sum(dim=0).double().cpu()
+    model.train(was)
+    mse = (se / len(data)).tolist()
+    return float(sum(mse) / 2.0), float(mse[0]), float(mse[1])
+
+
+def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
+    """AdamW (the fused single-kernel implementation where torch has one for the device)."""
+    try:
+        return torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+
+
+def train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, scan: torch.Tensor, goal: torch.Tensor,
+               target: torch.Tensor, lr: float, grad_clip: float) -> torch.Tensor:
+    """One optimiser step on a batch (``scan`` (B, H), ``goal`` (B, 2), ``target`` (B, 2)); returns the loss."""
+    for g in opt.param_groups:
+        g["lr"] = lr
+    loss = F.mse_loss(model(scan, goal), target)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip > 0:
+        torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    opt.step()
+    return loss.detach()
+
+
+def _fingerprint(ds: DemoDataset) -> str:
+    h = hashlib.sha1()
+    h.update(str(len(ds)).encode())
+    for b in ds.bags:
+        h.update(("%s|%s\n" % (b.get("name"), b.get("samples"))).encode())
+    return h.hexdigest()
+
+
+def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
+          config: Optional[TrainConfig] = None, resume: bool = False, progress: bool = True,
+          lookahead: Optional[float] = None, stop_after: Optional[int] = None) -> Dict[str, Any]:
+    """Trains a network on ``ds`` and writes the checkpoint files (see the module docstring).
+
+    Args:
+        ds: the demonstrations.
+        out: best-checkpoint path (``models/NAME.pt``).
+        model_config: architecture; ``beams`` and ``laser_clip`` are taken from the data set's spec.
+        config: optimisation settings.
+        resume: continue from ``out``'s ``.last.pt`` (an error when it does not match this run).
+        progress: tqdm bars on stderr.
+        lookahead: L recorded in the checkpoint (default: the data set's).
+        stop_after: run at most this many epochs in this call (the schedule still spans ``config.epochs``);
+            ``resume=True`` continues later, e.g. to train in time slices.
+
+    Returns:
+        The summary (also in the JSON log): best epoch and losses, samples/s, parameter count, files.
+    """
+    config = (config or TrainConfig()).check()
+    spec = ds.spec
+    mc = model_config or ModelConfig()
+    mc = ModelConfig.from_dict({**mc.to_dict(), "beams": spec.beams, "laser_clip": spec.laser_clip})
+    spec = InputSpec(spec.beams, spec.laser_clip, float(lookahead) if lookahead else spec.lookahead).check()
+    if len(ds) == 0:
+        raise TrainError("the data set is empty")
+    paths = output_paths(out)
+    device = _device(config.device)
+    torch.set_num_threads(config.threads or os.cpu_count() or 1)
+    fused.set_threads(torch.get_num_threads())
+
+    scale = ds.action_scale()
+    train_idx, val_idx = ds.split(config.val_frac, by=config.split_by, seed=config.seed)
+    if len(train_idx) == 0:
+        raise TrainError("no training samples left after holding out val_frac=%g" % config.val_frac)
+    tr = TensorData.from_dataset(ds, scale, train_idx, device=str(device))
+    va = TensorData.from_dataset(ds, scale, val_idx, device=str(device))
+    steps_per_epoch = max(1, math.ceil(len(tr) / config.batch))
+    total_steps = steps_per_epoch * config.epochs
+
+    torch.manual_seed(config.seed)
+    model = build_model(mc).to(device)
+    opt = make_optimizer(model, config)
+    history: List[Dict[str, Any]] = []
+    best = {"val": math.inf, "epoch": 0}
+    start_epoch = 1
+    step = 0
+    fingerprint = _fingerprint(ds)
+    if resume and os.path.exists(paths["last"]):
+        state = read_resume_state(paths["last"])
+        r = state["resume"]
+        if r.get("fingerprint") != fingerprint:
+            raise TrainError("%s was trained on other data (%s); remove it or drop --resume" % (paths["last"],
+                                                                                               r.get("data_desc")))
+        if state["model_config"] != mc.to_dict():
+            raise TrainError("%s has another model config; remove it or drop --resume" % paths["last"])
+        keep = ("epochs", "batch", "lr", "schedule", "warmup", "seed", "val_frac", "split_by")
+        diff = [k for k in keep if r["train_config"].get(k) != asdict(config)[k]]
+        if diff:
+            raise TrainError("%s was run with other %s; use the same settings to resume" % (paths["last"],
+                                                                                           ", ".join(diff)))
+        model.load_state_dict(state["state_dict"])
+        opt.load_state_dict(r["optimizer"])
+        history = list(r["history"])
+        best = dict(r["best"])
+        start_epoch = int(r["epoch"]) + 1
+        step = int(r["step"])
+        torch.set_rng_state(r["torch_rng"])
+        log.info("resuming %s at epoch %d/%d", paths["last"], start_epoch, config.epochs)
+    elif resume:
+        log.info("--resume: no %s yet, starting from scratch", paths["last"])
+
+    data_summary = ds.summary()
+    data_summary.update({"train_samples": len(tr), "val_samples": len(va), "split_by": config.split_by})
+    n_params = count_parameters(model)
+    summary: Dict[str, Any] = {"arch": mc.arch, "parameters": n_params, "device": str(device),
+                               "threads": torch.get_num_threads(), "files": paths}
+    if device.type == "cpu":
+        fused.warmup()
+    bar_cls = None
+    if progress:
+        from tqdm import tqdm
+
+        bar_cls = tqdm
+    last_epoch = config.epochs if stop_after is None else min(config.epochs, start_epoch - 1 + int(stop_after))
+    for epoch in range(start_epoch, last_epoch + 1):
+        model.train()
+        fused.seed(config.seed * 100003 + epoch)
+        torch.manual_seed(config.seed * 7919 + epoch)  # any other randomness: reproducible per epoch (resume)
+        gen = torch.Generator().manual_seed(config.seed * 1000 + epoch)
+        it = batches(tr, config.batch, shuffle=True, generator=gen)
+        bar = bar_cls(it, total=steps_per_epoch, desc="epoch %d/%d" % (epoch, config.epochs), unit="batch",
+                      dynamic_ncols=True, leave=False) if bar_cls else it
+        t0 = time.perf_counter()
+        loss_sum, seen = 0.0, 0
+        for scan, goal, target in bar:
+            lr = lr_at(step, total_steps, config)
+            loss = train_step(model, opt, scan, goal, target, lr, config.grad_clip)
+            step += 1
+            b = int(target.shape[0])
+            loss_sum += float(loss) * b
+            seen += b
+            if bar_cls and step % 10 == 0:
+                bar.set_postfix(loss="%.4f" % (loss_sum / seen), lr="%.1e" % lr)
+        train_time = time.perf_counter() - t0
+        if bar_cls:
+            bar.close()
+        train_loss = loss_sum / max(1, seen)
+        if not math.isfinite(train_loss):
+            raise TrainError("epoch %d: the training loss is %r (diverged); lower --lr" % (epoch, train_loss))
+        val, val_v, val_w = evaluate(model, va, config.val_batch)
+        rec = {"epoch": epoch, "train_loss": train_loss, "val_loss": val if len(va) else None,
+               "val_mse_v": val_v if len(va) else None, "val_mse_w": val_w if len(va) else None,
+               "lr": lr_at(max(0, step - 1), total_steps, config), "train_s": round(train_time, 3),
+               "samples_per_s": round(seen / train_time, 1) if train_time > 0 else None}
+        history.append(rec)
+        crit = val if len(va) else train_loss
+        training_info = {"epochs": config.epochs, "epoch": epoch, "best_epoch": best["epoch"],
+                         "config": asdict(config), "history": history, "parameters": n_params}
+        if crit < best["val"]:
+            best = {"val": crit, "epoch": epoch}
+            training_info["best_epoch"] = epoch
+            save_checkpoint(paths["best"], model, mc, spec, scale[0], scale[1], data=data_summary,
+                            training=training_info)
+        resume_state = {"epoch": epoch, "step": step, "optimizer": opt.state_dict(), "history": history,
+                        "best": best, "torch_rng": torch.get_rng_state(), "train_config": asdict(config),
+                        "fingerprint": fingerprint, "data_desc": "%d samples, %d bags" % (len(ds), len(ds.bags))}
+        save_checkpoint(paths["last"], model, mc, spec, scale[0], scale[1], data=data_summary,
+                        training=training_info, resume=resume_state)
+        summary.update({"epochs_done": epoch, "best_epoch": best["epoch"], "best_loss": best["val"],
+                        "history": history, "data": {k: v for k, v in data_summary.items() if k != "bag_names"},
+                        "train_samples_per_s": _median([h["samples_per_s"] for h in history])})
+        _atomic_json(paths["log"], summary)
+        _plot(history, paths["png"], "%s (%d params)" % (mc.arch, n_params))
+        log.info("epoch %d: train %.5f val %s (%.0f samples/s)", epoch, train_loss,
+                 "%.5f" % val if len(va) else "-", rec["samples_per_s"] or 0)
+    if start_epoch > config.epochs:  # resumed a finished run
+        summary.update({"epochs_done": config.epochs, "best_epoch": best["epoch"], "best_loss": best["val"],
+                        "history": history,
+                        "train_samples_per_s": _median([h["samples_per_s"] for h in history])})
+    if not os.path.exists(paths["best"]):
+        raise CheckpointError("%s was not written" % paths["best"])
+    return summary
+
+
+def _median(xs: List[Optional[float]]) -> Optional[float]:
+    v = [x for x in xs if x is not None]
+    return float(np.median(v)) if v else None
