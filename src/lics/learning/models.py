@@ -41,6 +41,12 @@ __all__ = [
 ARCHS = ("transformer", "mlp", "rnn", "lstm")
 
 
+# How attention is computed in eager mode: "sdpa" (torch's fused scaled_dot_product_attention), "matmul"
+# (explicit matmul + softmax; always used when tracing for export) or "hybrid" (matmul for the single-query
+# cross-attention, sdpa for self-attention). Same maths; on the 2-core CPU all three train within noise.
+ATTENTION_KERNEL = "sdpa"
+
+
 class ModelError(ValueError):
     """An inconsistent model configuration."""
 
@@ -201,7 +207,8 @@ class _Attention(nn.Module):
             k, v = self._split(k, self.n_memory), self._split(v, self.n_memory)
         else:
             q, k, v = (self._split(t, self.n_query) for t in torch.split(self.qkv(x), self.d_model, dim=-1))
-        if torch.jit.is_tracing() or torch.jit.is_scripting():
+        if ATTENTION_KERNEL == "matmul" or (ATTENTION_KERNEL == "hybrid" and self.cross) or torch.jit.is_tracing() \
+                or torch.jit.is_scripting():
             att = torch.softmax(torch.matmul(q * self.scale, k.transpose(-2, -1)), dim=-1)  # (B, heads, n, m)
             y = torch.matmul(att, v)
         else:

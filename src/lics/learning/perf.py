@@ -7,7 +7,9 @@
 - ``lics_act_us_p50``: a whole ``LicsPolicy.act()`` (input building with local goal + cleaning + the network),
   µs, with the chosen back-end.
 - ``train_samples_per_s``: training throughput of the default Transformer (batch 256, AdamW, dropout, grad
-  clipping, all cores), samples/s of wall time, on synthetic data.
+  clipping, all cores), samples/s of wall time, on synthetic data: the median of a few rounds
+  (``train_samples_per_s_best`` the fastest round; ``train_loadavg_1min`` the machine's load, because on a
+  shared 2-core machine other processes halve it easily).
 
 The network is ``models/lics.pt`` when it exists (``lics_infer_model``), else a randomly initialised default
 model (same cost).
@@ -50,7 +52,7 @@ def measure_inference(quick: bool = False) -> Dict[str, Any]:
         model, name = _model()
         beams = model.cfg.beams
         runners = {b: make_runner(model, beams, backend=b) for b in available_backends()}
-        rounds, calls = (3, 300) if quick else (6, 1000)
+        rounds, calls = (2, 200) if quick else (4, 500)
         lat: Dict[str, list] = {b: [] for b in runners}
         for _ in range(rounds):
             for b, r in runners.items():
@@ -108,7 +110,8 @@ def measure_training(quick: bool = False, batch: int = 256) -> Dict[str, Any]:
     threads = torch.get_num_threads()
     torch.set_num_threads(os.cpu_count() or 1)
     try:
-        ds = synthetic_dataset(batch * (8 if quick else 24))
+        rounds, per_round = (2, 3) if quick else (3, 6)
+        ds = synthetic_dataset(batch * (rounds * per_round + 2))
         data = TensorData.from_dataset(ds, ds.action_scale())
         torch.manual_seed(0)
         model = build_model(ModelConfig()).train()
@@ -116,24 +119,24 @@ def measure_training(quick: bool = False, batch: int = 256) -> Dict[str, Any]:
         fused.set_threads(torch.get_num_threads())
         fused.warmup()
         fused.seed(0)
-        gen = torch.Generator().manual_seed(0)
-        warm = 2
-        seen, t0 = 0, None
-        for i, (s, g, y) in enumerate(batches(data, batch, shuffle=True, generator=gen, drop_last=True)):
-            if i == warm:
-                t0 = time.perf_counter()
-            train_step(model, opt, s, g, y, 1e-3, 1.0)
-            if i >= warm:
-                seen += s.shape[0]
-        wall = time.perf_counter() - t0
-        return {"train_samples_per_s": round(seen / wall, 1), "train_batch": batch,
-                "train_threads": torch.get_num_threads()}
+        it = batches(data, batch, shuffle=True, generator=torch.Generator().manual_seed(0), drop_last=True)
+        for _ in range(2):  # warm-up steps
+            train_step(model, opt, *next(it), 1e-3, 1.0)
+        rates = []
+        for _ in range(rounds):
+            t0 = time.perf_counter()
+            for _ in range(per_round):
+                train_step(model, opt, *next(it), 1e-3, 1.0)
+            rates.append(per_round * batch / (time.perf_counter() - t0))
+        return {"train_samples_per_s": round(float(np.median(rates)), 1),
+                "train_samples_per_s_best": round(float(max(rates)), 1), "train_batch": batch,
+                "train_threads": torch.get_num_threads(), "train_loadavg_1min": round(os.getloadavg()[0], 2)}
     finally:
         torch.set_num_threads(threads)
 
 
 def measure(quick: bool = False) -> Dict[str, Any]:
-    """All learning benchmarks (about 5 s quick, 20 s full)."""
+    """All learning benchmarks (about 8 s quick, 15 s full on 2 cores)."""
     out = measure_inference(quick)
     out.update(measure_training(quick))
     return out

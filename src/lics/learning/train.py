@@ -35,7 +35,10 @@ from lics.learning.checkpoint import CheckpointError, read_resume_state, save_ch
 from lics.learning.dataset import TensorData, batches
 from lics.learning.models import ModelConfig, build_model, count_parameters
 
-__all__ = ["SCHEDULES", "TrainConfig", "TrainError", "evaluate", "lr_at", "output_paths", "make_optimizer", "train", "train_step"]
+__all__ = [
+    "SCHEDULES", "TrainConfig", "TrainError", "evaluate", "lr_at", "make_optimizer", "output_paths", "train",
+    "train_step",
+]
 
 log = logging.getLogger(__name__)
 
