@@ -428,6 +428,12 @@ class DwaPlanner:
         cost = self._costmap(obs)
         if cost is None:
             return self._stop("bad-scan")
+        # Cells the footprint outline already touches cannot resolve a contact closer than one cell; they do
+        # not block (otherwise one return within a cell of the bumper freezes every trajectory forever).
+        oc = np.floor((self._outline + self._half) / cfg.resolution).astype(np.int64)
+        touched = cost[oc[:, 1], oc[:, 0]] >= LETHAL
+        if np.any(touched):
+            cost[oc[touched, 1], oc[touched, 0]] = INSCRIBED
         maps = self._maps(obs, cost)
         if maps is None:
             self._log.warn("off-map", "no plan point inside the local costmap; stopping")

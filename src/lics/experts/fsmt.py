@@ -34,7 +34,7 @@ import numpy as np
 
 from lics.experts.tubes import TubeSet, TubeSetConfig, build_tubes
 from lics.geometry import local_goal, resample_ranges
-from lics.types import BARN_SCAN, STOP, Action, Observation, Scan, ScanSpec
+from lics.types import BARN_SCAN, STOP, Action, Observation, Path, Scan, ScanSpec
 
 __all__ = ["FsmtConfig", "FsmtError", "FsmtPlanner", "make_fsmt"]
 
@@ -70,6 +70,8 @@ class FsmtConfig:
         curvature_tolerance: tolerance of the curvature change, 1/m (ranking step d).
         rotate_speed: in-place rotation rate in recovery, rad/s.
         rotate_open_angle: if the plan lies within this bearing, recovery turns toward the more open side, rad.
+        rotate_exit_angle: a recovery rotation ends once a free tube ends within this angle of the goal bearing.
+        rotate_time_max: ... or after this long, s.
         backup_speed_ratio: backing-up speed in recovery, × max_speed.
         backup_distance: a back-up manoeuvre goes on until it covered this distance and the rotation circle is
             free, m.
@@ -85,6 +87,16 @@ class FsmtConfig:
         visit_cap: the time spent that counts at most, s.
         visit_cell: cell size of the visit memory, m.
         visit_extent: the visit memory covers ±this around the odom origin, m.
+        escape_memory: after getting stuck, follow an A* path on a costmap of the scans seen so far (the same
+            :class:`~lics.planning.astar.AStarPlanner` as the ``astar`` global planner) instead of the given
+            plan, for ``escape_time``; the given plan guides again afterwards.
+        escape_time: how long after the last stuck event the memory path guides, s.
+        progress_window: no progress toward the plan's end by ``progress_min`` within this long counts as
+            stuck too (loops in the open), s.
+        progress_min: the progress that resets the watchdog, m.
+        memory_every: integrate every N-th scan into the memory costmap.
+        memory_range: the memory costmap marks returns and clears free space up to this range, m.
+        escape_replan_period: replan the memory path this often while it guides, s.
         control_period: assumed step when the observation stamps give none, s.
         tubes: tube geometry (forward/backward arcs, whisker margins).
     """
@@ -92,20 +104,22 @@ class FsmtConfig:
     max_speed: float = 2.0  # m/s
     max_turn_rate: float = 3.14  # rad/s
     min_speed_ratio: float = 0.3
-    free_fraction_full: float = 0.15
-    clearance_speed: Tuple[float, ...] = (0.7, 0.85, 1.0, 1.0)
+    free_fraction_full: float = 0.1
+    clearance_speed: Tuple[float, ...] = (0.85, 1.0, 1.0, 1.0)
     accel: float = 10.0  # m/s²
     decel: float = 20.0  # m/s²
     turn_accel: float = 25.0  # rad/s²
     lookahead: float = 0.75  # m
     extension_required: int = 2
     extension_penalty: float = 0.2  # m
-    extension_speed: Tuple[float, ...] = (0.7, 0.9, 1.0, 1.0)
+    extension_speed: Tuple[float, ...] = (0.85, 1.0, 1.0, 1.0)
     goal_tolerance: float = 0.1  # m
     heading_tolerance: float = math.radians(12.0)  # rad
     curvature_tolerance: float = 0.4  # 1/m
     rotate_speed: float = 1.5  # rad/s
     rotate_open_angle: float = math.radians(15.0)  # rad
+    rotate_exit_angle: float = math.radians(45.0)  # rad
+    rotate_time_max: float = 4.0  # s
     backup_speed_ratio: float = 0.15
     backup_distance: float = 0.15  # m
     backup_time_max: float = 3.0  # s
@@ -118,6 +132,13 @@ class FsmtConfig:
     visit_cap: float = 2.0  # s
     visit_cell: float = 0.25  # m
     visit_extent: float = 20.0  # m
+    escape_memory: bool = True
+    escape_time: float = 10.0  # s
+    progress_window: float = 6.0  # s
+    progress_min: float = 0.5  # m
+    memory_every: int = 4
+    memory_range: float = 5.0  # m
+    escape_replan_period: float = 0.5  # s
     control_period: float = 0.05  # s
     tubes: TubeSetConfig = TubeSetConfig()
 
@@ -191,6 +212,11 @@ class FsmtConfig:
             "tabu_max",
             "visit_weight",
             "visit_cap",
+            "escape_time",
+            "escape_replan_period",
+            "memory_range",
+            "progress_window",
+            "progress_min",
         ):
             if getattr(self, name) < 0:
                 raise FsmtError("%s=%r must be ≥ 0" % (name, getattr(self, name)))
@@ -258,6 +284,12 @@ class FsmtPlanner:
         self._tabu_points: List[Tuple[float, np.ndarray]] = []
         n = int(math.ceil(2.0 * self.config.visit_extent / self.config.visit_cell))
         self._visits = np.zeros((n, n), dtype=np.float64)
+        self._memory: Optional[Any] = None
+        self._last_stuck = -math.inf
+        self._escape_t = -math.inf
+        self._steps = 0
+        self._best_dist = math.inf
+        self._best_t = 0.0
         self.debug = {}
 
     # ------------------------------------------------------------------ inputs
@@ -330,18 +362,32 @@ class FsmtPlanner:
         ts = self.tubes
         rb = ts.bin_ranges(r)
         levels, ext = ts.evaluate(rb)
+        guided = False
+        if cfg.escape_memory:
+            self._remember_scan(obs.scan, pose, pts)
+            self._watch_progress(pose, pts, now)
+            if now - self._last_stuck <= cfg.escape_time:
+                pts = self._escape_path(pose, now)
+                guided = True
 
         local = pose.to_local(pts)
-        lateral = float(np.sqrt(np.min(local[:, 0] ** 2 + local[:, 1] ** 2)))
+        d2 = local[:, 0] ** 2 + local[:, 1] ** 2
+        i0 = int(np.argmin(d2))
+        lateral = math.sqrt(float(d2[i0]))
         lookahead = math.hypot(lateral, cfg.lookahead) if cfg.goal_along_plan else cfg.lookahead
-        lg = local_goal(plan, pose, lookahead)
+        # local_goal on the plan from its nearest point up to the first point beyond the lookahead: the same
+        # answer as on the whole plan, without transforming every point again.
+        far = np.nonzero(d2[i0:] >= lookahead * lookahead)[0]
+        stop = i0 + int(far[0]) + 1 if far.size else pts.shape[0]
+        lg = local_goal(Path(pts[i0:stop]), pose, lookahead)
         gx, gy = lg.x, lg.y
         plan_heading = self._plan_heading(local, gx, gy)
 
         fwd = self._fwd
         free = fwd[levels[fwd] >= 0]
         frac = float(free.shape[0]) / max(1, fwd.shape[0])
-        drivable = free[~self._tabu(free, pose, now)] if free.size else free
+        # While the memory path guides, it already knows the dead ends: tabu and visit penalties are off.
+        drivable = free[~self._tabu(free, pose, now)] if free.size and not guided else free
         self.debug = {
             "levels": levels,
             "extension": ext,
@@ -349,14 +395,56 @@ class FsmtPlanner:
             "goal": (gx, gy),
             "plan_heading": plan_heading,
             "tabu": len(self._tabu_points),
+            "escape": guided,
         }
         self._visit(pose, dt)
         rot_free = ts.rotation_free(rb)
-        if drivable.size and not self._backing_up(levels, rot_free, pose, now):
+        if (
+            drivable.size
+            and not self._backing_up(levels, rot_free, pose, now)
+            and not self._rotating(drivable, ext, rot_free, gx, gy, now)
+        ):
             self._mode = "drive"
-            best = self._rank(drivable, levels, ext, gx, gy, plan_heading, pose)
+            best = self._rank(drivable, levels, ext, gx, gy, plan_heading, None if guided else pose)
             return self._drive(best, levels, ext, frac, dt)
         return self._recover(levels, rot_free, rb, pose, gx, gy, dt, now)
+
+    # ------------------------------------------------------------------ memory escape
+    def _remember_scan(self, scan: Scan, pose: Any, pts: np.ndarray) -> None:
+        from lics.planning.astar import make_astar
+
+        goal = pts[-1]
+        if self._memory is None:
+            rng = self.config.memory_range
+            self._memory = make_astar(replan_period=self.config.escape_replan_period, mark_range=rng, clear_range=rng)
+            self._memory.reset(pose, goal)
+        elif np.hypot(*(self._memory.goal - goal)) > 0.5:
+            self._memory.goal = np.asarray(goal, dtype=np.float64).copy()
+        self._steps += 1
+        if self._steps % max(1, self.config.memory_every) == 0:
+            cm = self._memory.costmap
+            cm.follow(cm.wanted_center(np.array([pose.x, pose.y]), self._memory.goal))
+            cm.update(scan, pose)
+
+    def _watch_progress(self, pose: Any, pts: np.ndarray, now: float) -> None:
+        """Counts as stuck when the distance to the plan's end has not shrunk by progress_min lately."""
+        cfg = self.config
+        dist = math.hypot(pose.x - pts[-1, 0], pose.y - pts[-1, 1])
+        if dist < self._best_dist - cfg.progress_min or not math.isfinite(self._best_dist):
+            self._best_dist, self._best_t = dist, now
+        elif now - self._best_t > cfg.progress_window:
+            if now - self._last_stuck > cfg.escape_time:
+                self._escape_t = -math.inf
+            self._last_stuck = now
+            self._best_dist, self._best_t = dist, now
+
+    def _escape_path(self, pose: Any, now: float) -> np.ndarray:
+        """The memory A* path (odom points) from the robot toward the plan's end, replanned when due."""
+        mem = self._memory
+        if now - self._escape_t >= self.config.escape_replan_period:
+            mem.replan(pose, now)
+            self._escape_t = now
+        return np.asarray(mem.path.points, dtype=np.float64)
 
     # ------------------------------------------------------------------ tabu memory
     def _tabu(self, tubes: np.ndarray, pose: Any, now: float) -> np.ndarray:
@@ -420,7 +508,7 @@ class FsmtPlanner:
         gx: float,
         gy: float,
         heading: float,
-        pose: Any,
+        pose: Optional[Any],
     ) -> int:
         cfg = self.config
         ex, ey = self._end[cand, 0], self._end[cand, 1]
@@ -431,7 +519,8 @@ class FsmtPlanner:
         d, h = self._half
         footprint_dist = np.hypot(np.maximum(u - d, 0.0), np.maximum(v - h, 0.0))
         footprint_dist += cfg.extension_penalty * np.maximum(cfg.extension_required - ext[cand], 0)
-        footprint_dist += self._visit_penalty(cand, pose)
+        if pose is not None:
+            footprint_dist += self._visit_penalty(cand, pose)
         keep = footprint_dist <= footprint_dist.min() + cfg.goal_tolerance
         lvl = levels[cand]
         keep &= lvl >= lvl[keep].max()
@@ -493,6 +582,23 @@ class FsmtPlanner:
         moved = math.hypot(pose.x - p0.x, pose.y - p0.y) if p0 is not None else 0.0
         return moved < cfg.backup_distance or not rot_free
 
+    def _rotating(
+        self, drivable: np.ndarray, ext: np.ndarray, rot_free: bool, gx: float, gy: float, now: float
+    ) -> bool:
+        """Whether the recovery (still) needs an in-place rotation: until a free tube that leads on (at least one
+        extension level) ends facing the goal.
+
+        After a finished back-up manoeuvre too: driving on at once would take the robot back where it got stuck.
+        """
+        cfg = self.config
+        if self._mode not in ("rotate", "backup") or not rot_free:
+            return False
+        if self._mode == "rotate" and now - self._mode_since >= cfg.rotate_time_max:
+            return False
+        bearing = math.atan2(gy, gx)
+        err = np.abs(np.arctan2(np.sin(self._end[drivable, 2] - bearing), np.cos(self._end[drivable, 2] - bearing)))
+        return not bool(np.any((err <= cfg.rotate_exit_angle) & (ext[drivable] >= 1)))
+
     def _recover(
         self, levels: np.ndarray, rot_free: bool, rb: np.ndarray, pose: Any, gx: float, gy: float, dt: float, now: float
     ) -> Action:
@@ -505,6 +611,8 @@ class FsmtPlanner:
                 self.debug.update(mode="brake")
                 return self._command(v, v * self._kappa, dt)
             self._remember_stuck(pose, now)
+            self._last_stuck = now
+            self._escape_t = -math.inf  # replan the memory path now
             self._rot_dir = 0.0
         if self._backing_up(levels, rot_free, pose, now):
             return self._backup(self._backup_tube, dt)

@@ -267,6 +267,9 @@ class TubeSet:
         extension_bin, extension_range, extension_start: CSR continuation LUTs, block ``i·E + k`` for length ``k``
             (empty blocks for backward tubes).
         rotation_bin, rotation_range: the in-place rotation circle's LUT.
+        inv_start, inv_range, inv_flag: the same LUT inverted by bin, for the fast check: bin ``b`` holds entries
+            ``inv_start[b]:inv_start[b+1]`` sorted by decreasing range, each naming the check ``f·T + i``
+            (family ``f``: 0 = tube, 1..M = whisker levels, M+1..M+E = extensions; tube ``i``) it belongs to.
     """
 
     config: TubeSetConfig
@@ -287,6 +290,9 @@ class TubeSet:
     extension_start: np.ndarray
     rotation_bin: np.ndarray
     rotation_range: np.ndarray
+    inv_start: np.ndarray
+    inv_range: np.ndarray
+    inv_flag: np.ndarray
 
     def __len__(self) -> int:
         return int(self.kappa.shape[0])
@@ -312,10 +318,11 @@ class TubeSet:
         return self.lut_bin[a:b], self.lut_range[a:b]
 
     def bin_ranges(self, ranges: np.ndarray) -> np.ndarray:
-        """Pools cleaned ranges ``(spec.beams,)`` (invalid = ``+inf``) into the LUT bins ``(B,)`` (minimum)."""
+        """Pools cleaned ranges ``(spec.beams,)`` (invalid = ``+inf``) into the LUT bins ``(B,)`` float32 (minimum)."""
+        r = np.asarray(ranges, dtype=np.float32)
         if self.config.beam_bin == 1:
-            return np.ascontiguousarray(ranges, dtype=np.float64)
-        return np.minimum.reduceat(np.asarray(ranges, dtype=np.float64), self.bin_start)
+            return np.ascontiguousarray(r)
+        return np.minimum.reduceat(r, self.bin_start)
 
     def polygon(self, i: int, margin: float = 0.0) -> np.ndarray:
         """Boundary ``(n, 2)`` of tube ``i`` (footprint grown by ``margin``) in base_link."""
@@ -338,7 +345,22 @@ class TubeSet:
         Returns:
             ``(whisker (T,), extension (T,))`` int64: whisker −1 = tube blocked, else 0..M free clearance levels;
             extension 0..E free continuations (0 for blocked and backward tubes).
+
+        Uses the inverted LUT: per bin, only the entries whose range exceeds the reading are touched (one
+        comparison more per bin), so the cost grows with the number of violations, not with the table size.
         """
+        return _evaluate_inverted_compiled(
+            np.ascontiguousarray(ranges, dtype=np.float32),
+            self.inv_start,
+            self.inv_range,
+            self.inv_flag,
+            len(self),
+            self.levels,
+            self.extensions,
+        )
+
+    def evaluate_direct(self, ranges: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """:meth:`evaluate` computed tube by tube over the per-tube LUT (the reference implementation)."""
         return _evaluate_compiled(
             ranges,
             self.lut_bin,
@@ -391,11 +413,44 @@ def _evaluate_kernel(r, lut_bin, lut_range, lut_start, wb, wr, ws, n_w, eb, er, 
     return whisk, ext
 
 
+def _evaluate_inverted_kernel(r, inv_start, inv_range, inv_flag, n, n_w, n_e):  # pragma: no cover - compiled
+    n_f = 1 + n_w + n_e
+    blocked = np.zeros(n_f * n, dtype=np.uint8)
+    for b in range(inv_start.shape[0] - 1):
+        rb = r[b]
+        for k in range(inv_start[b], inv_start[b + 1]):
+            if inv_range[k] > rb:
+                blocked[inv_flag[k]] = 1
+            else:
+                break
+    whisk = np.empty(n, dtype=np.int64)
+    ext = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        if blocked[i]:
+            whisk[i] = -1
+            continue
+        lvl = 0
+        for m in range(n_w):
+            if blocked[(1 + m) * n + i]:
+                break
+            lvl += 1
+        whisk[i] = lvl
+        lvl = 0
+        for m in range(n_e):
+            if blocked[(1 + n_w + m) * n + i]:
+                break
+            lvl += 1
+        ext[i] = lvl
+    return whisk, ext
+
+
 if numba is not None:
     _levels = numba.njit(cache=True, nogil=True, inline="always")(_levels)
     _evaluate_compiled = numba.njit(cache=True, nogil=True)(_evaluate_kernel)
+    _evaluate_inverted_compiled = numba.njit(cache=True, nogil=True)(_evaluate_inverted_kernel)
 else:  # pragma: no cover
     _evaluate_compiled = _evaluate_kernel
+    _evaluate_inverted_compiled = _evaluate_inverted_kernel
 
 
 def _headings(max_heading: float, step: float) -> np.ndarray:
@@ -485,6 +540,9 @@ def build_tubes(config: TubeSetConfig = TubeSetConfig(), spec: ScanSpec = BARN_S
     rot_idx = np.nonzero((far > 0) & ((np.abs(px) > d0 + 1e-3) | (np.abs(py) > h0 + 1e-3)))[0]
     rot_b, rot_r = pooled(rot_idx, far[rot_idx])
 
+    # Compact LUT (2-byte bins, 4-byte ranges): the whole table stays in cache, which is what makes the check fast.
+    bin_dtype = np.int16 if bin_start.shape[0] < 32768 else np.int32
+
     def csr(parts: List[np.ndarray]) -> np.ndarray:
         return np.concatenate([[0], np.cumsum([p.shape[0] for p in parts])]).astype(np.int64)
 
@@ -492,6 +550,30 @@ def build_tubes(config: TubeSetConfig = TubeSetConfig(), spec: ScanSpec = BARN_S
         a = np.ascontiguousarray(a)
         a.setflags(write=False)
         return a
+
+    # Inverted index over every check: family f (tube, whisker levels, extensions) of tube i is flag f·T + i.
+    n_t = kappa.shape[0]
+    n_w, n_e = len(cfg.whisker_margins), len(cfg.extension_lengths)
+    inv_bins: List[np.ndarray] = []
+    inv_ranges: List[np.ndarray] = []
+    inv_flags: List[np.ndarray] = []
+    for i in range(n_t):
+        inv_bins.append(lut_b[i])
+        inv_ranges.append(lut_r[i])
+        inv_flags.append(np.full(lut_b[i].shape[0], i, dtype=np.int64))
+        for m in range(n_w):
+            inv_bins.append(wb[i * n_w + m])
+            inv_ranges.append(wr[i * n_w + m])
+            inv_flags.append(np.full(wb[i * n_w + m].shape[0], (1 + m) * n_t + i, dtype=np.int64))
+        for m in range(n_e):
+            inv_bins.append(eb[i * n_e + m])
+            inv_ranges.append(er[i * n_e + m])
+            inv_flags.append(np.full(eb[i * n_e + m].shape[0], (1 + n_w + m) * n_t + i, dtype=np.int64))
+    all_b = np.concatenate(inv_bins).astype(np.int64)
+    all_r = np.concatenate(inv_ranges).astype(np.float32)
+    all_f = np.concatenate(inv_flags)
+    order = np.lexsort((-all_r, all_b))
+    inv_start = np.searchsorted(all_b[order], np.arange(bin_start.shape[0] + 1)).astype(np.int64)
 
     return TubeSet(
         config=cfg,
@@ -501,15 +583,18 @@ def build_tubes(config: TubeSetConfig = TubeSetConfig(), spec: ScanSpec = BARN_S
         arc_length=frozen(arc_length),
         end=frozen(end),
         bin_start=frozen(bin_start),
-        lut_bin=frozen(np.concatenate(lut_b).astype(np.int64)),
-        lut_range=frozen(np.concatenate(lut_r).astype(np.float64)),
+        lut_bin=frozen(np.concatenate(lut_b).astype(bin_dtype)),
+        lut_range=frozen(np.concatenate(lut_r).astype(np.float32)),
         lut_start=frozen(csr(lut_b)),
-        whisker_bin=frozen(np.concatenate(wb).astype(np.int64)),
-        whisker_range=frozen(np.concatenate(wr).astype(np.float64)),
+        whisker_bin=frozen(np.concatenate(wb).astype(bin_dtype)),
+        whisker_range=frozen(np.concatenate(wr).astype(np.float32)),
         whisker_start=frozen(csr(wb)),
-        extension_bin=frozen(np.concatenate(eb).astype(np.int64)),
-        extension_range=frozen(np.concatenate(er).astype(np.float64)),
+        extension_bin=frozen(np.concatenate(eb).astype(bin_dtype)),
+        extension_range=frozen(np.concatenate(er).astype(np.float32)),
         extension_start=frozen(csr(eb)),
-        rotation_bin=frozen(rot_b),
-        rotation_range=frozen(rot_r.astype(np.float64)),
+        rotation_bin=frozen(rot_b.astype(bin_dtype)),
+        rotation_range=frozen(rot_r.astype(np.float32)),
+        inv_start=frozen(inv_start),
+        inv_range=frozen(all_r[order]),
+        inv_flag=frozen(all_f[order].astype(np.int32)),
     )

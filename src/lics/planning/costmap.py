@@ -22,7 +22,7 @@ from typing import Optional, Tuple
 import cv2
 import numpy as np
 
-from lics.types import Pose2D, Scan
+from lics.types import Pose2D, Scan, ScanSpec
 
 __all__ = ["Costmap", "CostmapConfig", "CostmapError"]
 
@@ -105,6 +105,8 @@ class Costmap:
         self.origin = np.zeros(2, dtype=np.float64)
         self._distance: Optional[np.ndarray] = None
         self._cost: Optional[np.ndarray] = None
+        self._beam_spec: Optional[ScanSpec] = None
+        self._beam_cs: Tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
 
     # ------------------------------------------------------------------ window
     @property
@@ -181,26 +183,38 @@ class Costmap:
         if r.shape[0] != spec.beams:
             return  # the caller logs; a malformed scan is skipped rather than guessed at
         laser = pose.compose(spec.mount)
-        ang = spec.angles() + laser.yaw
-        valid = np.isfinite(r) & (r >= spec.range_min) & (r <= spec.range_max)
+        ux, uy = self._unit_vectors(spec, laser.yaw)
+        with np.errstate(invalid="ignore"):
+            valid = (r >= spec.range_min) & (r <= spec.range_max)  # False for nan and inf
+            no_return = r > spec.range_max  # +inf too
         # Polygon of observed free space: a return clears up to itself, a no-return beam (inf or beyond
         # range_max) up to clear_range; nan and too-short readings clear nothing.
-        with np.errstate(invalid="ignore"):
-            no_return = np.isposinf(r) | (r > spec.range_max)
-        reach = np.zeros_like(r)
-        reach[valid] = np.minimum(r[valid], cfg.clear_range)
-        reach[no_return] = cfg.clear_range
-        ends = np.stack([laser.x + reach * np.cos(ang), laser.y + reach * np.sin(ang)], axis=1)
-        poly = np.vstack([[laser.x, laser.y], ends])
-        pix = np.rint((poly - self.origin) / self.resolution * 16.0).astype(np.int32)  # 4 fractional bits
+        reach = np.where(valid, np.minimum(r, cfg.clear_range), np.where(no_return, cfg.clear_range, 0.0))
+        inv = 16.0 / self.resolution  # 4 fractional bits for fillPoly
+        pix = np.empty((spec.beams + 1, 2), dtype=np.int32)
+        ox, oy = (laser.x - self.origin[0]) * inv, (laser.y - self.origin[1]) * inv
+        pix[0] = (int(round(ox)), int(round(oy)))
+        pix[1:, 0] = np.rint(ox + reach * ux * inv)
+        pix[1:, 1] = np.rint(oy + reach * uy * inv)
         cv2.fillPoly(self.occupied, [pix.reshape(-1, 1, 2)], 0, lineType=cv2.LINE_8, shift=4)
         hit = valid & (r <= cfg.mark_range)
         if np.any(hit):
-            pts = np.stack([laser.x + r[hit] * np.cos(ang[hit]), laser.y + r[hit] * np.sin(ang[hit])], axis=1)
-            cells = self.world_to_cell(pts)
-            ok = self.inside(cells)
-            self.occupied[cells[ok, 1], cells[ok, 0]] = 1
+            rh = r[hit]
+            ix = np.floor((laser.x - self.origin[0] + rh * ux[hit]) / self.resolution).astype(np.int64)
+            iy = np.floor((laser.y - self.origin[1] + rh * uy[hit]) / self.resolution).astype(np.int64)
+            ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+            self.occupied[iy[ok], ix[ok]] = 1
         self._invalidate()
+
+    def _unit_vectors(self, spec: ScanSpec, yaw: float) -> Tuple[np.ndarray, np.ndarray]:
+        """Odom-frame unit vectors ``(H,), (H,)`` of the beams of ``spec`` for a laser heading ``yaw``."""
+        if self._beam_spec != spec:
+            ang = spec.angles()
+            self._beam_cs = (np.cos(ang), np.sin(ang))
+            self._beam_spec = spec
+        c, s = self._beam_cs
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        return c * cy - s * sy, c * sy + s * cy
 
     def mark_points(self, points: np.ndarray) -> None:
         """Marks odom points ``(n, 2)`` as occupied (tests, priors)."""
