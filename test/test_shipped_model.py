@@ -1,0 +1,48 @@
+"""The shipped model: ``models/lics.pt`` loads through ``LicsPolicy`` with its recorded config and drives."""
+
+from __future__ import annotations
+
+import pathlib
+import re
+
+import pytest
+
+from lics.barn import TrialConfig, run_trial
+from lics.learning.checkpoint import load_checkpoint
+from lics.planning.base import make_planner
+from lics.policies import make_policy
+from lics.ros.worlds import scene_world
+from lics.world import generate_world
+
+MODEL = pathlib.Path(__file__).resolve().parents[1] / "models" / "lics.pt"
+
+
+def test_shipped_checkpoint_records_its_config():
+    assert MODEL.is_file(), "the package ships models/lics.pt"
+    ckpt = load_checkpoint(str(MODEL), expect_arch="transformer")
+    cfg = ckpt.config
+    assert (cfg.arch, cfg.beams, cfg.patches, cfg.d_model, cfg.heads) == ("transformer", 720, 36, 32, 4)
+    assert (cfg.enc_layers, cfg.dec_layers, cfg.ffn) == (3, 3, 256)
+    assert ckpt.input_spec.laser_clip == 5.0 and ckpt.input_spec.lookahead == 2.0
+    assert (ckpt.max_v, ckpt.max_w) == (2.0, 3.14)
+    data = ckpt.meta["data"]
+    assert data["worlds"] >= 200 and data["samples"] > 50000  # trained on the BARN train split
+    trained_on = {int(re.search(r"world_(\d+)_", name).group(1)) for name in data["bag_names"]}
+    assert len(trained_on) == data["worlds"]
+    assert not trained_on & set(range(0, 300, 6)), "test50 worlds leaked into training"
+
+
+def test_shipped_model_reaches_the_goal_in_an_open_world():
+    policy = make_policy("lics", max_v=1.4, max_w=3.14, model=str(MODEL))
+    assert policy.name == "lics"
+    result = run_trial(scene_world("empty"), policy, make_planner("static"), TrialConfig(max_v=1.4, seed=0))
+    assert result.success, result.out_line()
+
+
+@pytest.mark.parametrize("seed", [11])
+def test_shipped_model_completes_a_trial_in_a_generated_world(seed):
+    policy = make_policy("lics", max_v=1.4, max_w=3.14, model=str(MODEL))
+    result = run_trial(generate_world(seed), policy, make_planner("astar"), TrialConfig(max_v=1.4, seed=seed))
+    assert result.success or result.collided or result.timeout
+    assert len(result.out_line().split()) == 6
+    assert result.steps > 10
