@@ -3,19 +3,33 @@
 Every control step:
 
 1. The scan is cleaned (nan, inf, 0 and out-of-range readings → free) and pooled into the LUT bins of the
-   precomputed :class:`~lics.experts.tubes.TubeSet`; each tube gets its whisker level (−1 blocked).
-2. The local goal is the plan point ``lookahead`` (0.75 m) ahead (:func:`lics.geometry.local_goal`); the plan's
-   heading there is the reference heading.
+   precomputed :class:`~lics.experts.tubes.TubeSet`; each tube gets its whisker level (−1 blocked) and, for
+   forward tubes, its extension level (how far its straight continuation is free).
+2. The local goal is taken ``lookahead`` (0.75 m) along the plan (:func:`lics.geometry.local_goal`, with the
+   lookahead grown to √(lateral² + L²) when the robot is off the plan, so the goal lies 0.75 m along the plan
+   from its nearest point); the plan's tangent there is the reference heading.
 3. Among the free forward tubes a lexicographic ranking with small tolerances picks one: (a) distance from
    the tube's end footprint to the local goal, plus ``extension_penalty`` per missing continuation level
    below ``extension_required`` (a tube into a dead-end pocket looks farther from the goal than one that leads
-   on), (b) whisker level (clearance), (c) heading error of the end pose to the plan, (d) change of curvature
-   from the previous command, (e) distance of the end pose to the goal (continuous tie-break).
+   on) and the visit penalty (below), within ``goal_tolerance``; (b) whisker level (clearance); (c) heading
+   error of the end pose to the plan; (d) change of curvature from the previous command; (e) distance of the
+   end pose to the goal (continuous tie-break).
 4. Speed from the fraction of free forward tubes, between ``min_speed`` and ``max_speed``, lowered by the
-   chosen tube's clearance and the turn-rate limit, then acceleration-limited; ``ω = v·κ``.
-5. Recovery when no forward tube is free: stop; rotate in place toward the plan while the rotation circle is
-   free (or toward the more open side when the plan is straight ahead); otherwise back up along the free
-   backward tube with the most clearance.
+   chosen tube's clearance and extension and by the turn-rate limit, then acceleration-limited; ``ω = v·κ``.
+5. Recovery when no forward tube is free: brake; rotate in place toward the plan while the rotation circle is
+   free (or toward the more open side when the plan is straight ahead) until a free tube that leads on faces
+   the goal; otherwise back up along the free backward tube with the most clearance until the rotation
+   circle is free, then rotate.
+
+Light memory (the published method is memoryless; following the *static* straight plan, a purely reactive
+planner gets trapped or loops in BARN's maze-like worlds, which ``escape_memory=False`` measures):
+
+- *tabu*: where the robot got stuck, tubes ending nearby are avoided for ``tabu_time``;
+- *visits*: time spent per 0.25 m cell; tube ends in visited cells look farther from the goal;
+- *escape*: after a stuck event, or when the distance to the plan's end has not shrunk by ``progress_min``
+  in ``progress_window``, the local goal is taken for ``escape_time`` from an A* path on a costmap of the scans
+  seen so far (every ``memory_every``-th scan; the ``astar`` planner's code) instead of the given plan.
+  ``escape_memory=False`` turns the escape off; ``tabu_time=0`` and ``visit_weight=0`` the rest of the memory.
 
 Bad input never raises: no plan / an empty plan / a plan in another frame → stop; nan, inf and zero ranges →
 free; a scan whose beam count differs from its spec → resampled to the spec; a scan of another sensor spec →
@@ -31,6 +45,11 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
 
 from lics.experts.tubes import TubeSet, TubeSetConfig, build_tubes
 from lics.geometry import local_goal, resample_ranges
@@ -96,6 +115,8 @@ class FsmtConfig:
         progress_min: the progress that resets the watchdog, m.
         memory_every: integrate every N-th scan into the memory costmap.
         memory_range: the memory costmap marks returns and clears free space up to this range, m.
+        memory_inflation: lethal radius of the memory costmap, m (wider than the robot's half width plus the tube
+            margin, so the escape path avoids gaps the tubes cannot pass).
         escape_replan_period: replan the memory path this often while it guides, s.
         control_period: assumed step when the observation stamps give none, s.
         tubes: tube geometry (forward/backward arcs, whisker margins).
@@ -111,16 +132,16 @@ class FsmtConfig:
     turn_accel: float = 25.0  # rad/s²
     lookahead: float = 0.75  # m
     extension_required: int = 2
-    extension_penalty: float = 0.2  # m
+    extension_penalty: float = 0.3  # m
     extension_speed: Tuple[float, ...] = (0.85, 1.0, 1.0, 1.0)
     goal_tolerance: float = 0.1  # m
     heading_tolerance: float = math.radians(12.0)  # rad
     curvature_tolerance: float = 0.4  # 1/m
-    rotate_speed: float = 1.5  # rad/s
+    rotate_speed: float = 3.0  # rad/s
     rotate_open_angle: float = math.radians(15.0)  # rad
     rotate_exit_angle: float = math.radians(45.0)  # rad
     rotate_time_max: float = 4.0  # s
-    backup_speed_ratio: float = 0.15
+    backup_speed_ratio: float = 0.3
     backup_distance: float = 0.15  # m
     backup_time_max: float = 3.0  # s
     goal_along_plan: bool = True
@@ -138,6 +159,7 @@ class FsmtConfig:
     progress_min: float = 0.5  # m
     memory_every: int = 4
     memory_range: float = 5.0  # m
+    memory_inflation: float = 0.35  # m
     escape_replan_period: float = 0.5  # s
     control_period: float = 0.05  # s
     tubes: TubeSetConfig = TubeSetConfig()
@@ -215,6 +237,7 @@ class FsmtConfig:
             "escape_time",
             "escape_replan_period",
             "memory_range",
+            "memory_inflation",
             "progress_window",
             "progress_min",
         ):
@@ -227,6 +250,68 @@ class FsmtConfig:
         except ValueError as exc:
             raise FsmtError("tubes: %s" % exc) from exc
         return self
+
+
+def _rank_kernel(  # pragma: no cover - compiled
+    cand, end, kappa, levels, ext, gx, gy, heading, prev_kappa, d, h, ext_req, ext_pen, goal_tol, head_tol,
+    curv_tol, use_visit, visits, px, py, pc, ps, v_extent, v_cell, v_weight, v_cap,
+):
+    """Lexicographic tube ranking; returns the chosen tube index (one pass per criterion over ``cand``)."""
+    n = cand.shape[0]
+    fd = np.empty(n)
+    herr = np.empty(n)
+    dk = np.empty(n)
+    gd = np.empty(n)
+    nv = visits.shape[0]
+    for j in range(n):
+        i = cand[j]
+        ex, ey, eth = end[i, 0], end[i, 1], end[i, 2]
+        c, s = math.cos(eth), math.sin(eth)
+        dx, dy = gx - ex, gy - ey
+        u = max(abs(c * dx + s * dy) - d, 0.0)
+        v = max(abs(-s * dx + c * dy) - h, 0.0)
+        f = math.sqrt(u * u + v * v) + ext_pen * max(ext_req - ext[i], 0.0)
+        if use_visit:
+            wx = px + pc * ex - ps * ey
+            wy = py + ps * ex + pc * ey
+            ci = int(math.floor((wx + v_extent) / v_cell))
+            cj = int(math.floor((wy + v_extent) / v_cell))
+            if 0 <= ci < nv and 0 <= cj < nv:
+                f += min(visits[cj, ci], v_cap) * v_weight
+        fd[j] = f
+        e = eth - heading
+        herr[j] = abs(math.atan2(math.sin(e), math.cos(e)))
+        dk[j] = abs(kappa[i] - prev_kappa)
+        gd[j] = math.sqrt(dx * dx + dy * dy)
+    keep = fd <= fd.min() + goal_tol
+    best_lvl = -2
+    for j in range(n):
+        if keep[j] and levels[cand[j]] > best_lvl:
+            best_lvl = levels[cand[j]]
+    for j in range(n):
+        if levels[cand[j]] < best_lvl:
+            keep[j] = False
+    for arr, tol in ((herr, head_tol), (dk, curv_tol)):
+        lo = np.inf
+        for j in range(n):
+            if keep[j] and arr[j] < lo:
+                lo = arr[j]
+        for j in range(n):
+            if arr[j] > lo + tol:
+                keep[j] = False
+    best = -1
+    bd = np.inf
+    for j in range(n):
+        if keep[j] and gd[j] < bd:
+            bd = gd[j]
+            best = cand[j]
+    return best
+
+
+if numba is not None:
+    _rank_compiled = numba.njit(cache=True, nogil=True)(_rank_kernel)
+else:  # pragma: no cover
+    _rank_compiled = _rank_kernel
 
 
 class _Throttle:
@@ -269,6 +354,7 @@ class FsmtPlanner:
         self._end = np.asarray(ts.end)
         self._end_c = np.cos(self._end[:, 2])
         self._end_s = np.sin(self._end[:, 2])
+        self._kappa_all = np.ascontiguousarray(ts.kappa, dtype=np.float64)
         self._half = (0.5 * ts.config.robot_length, 0.5 * ts.config.robot_width)
 
     def reset(self) -> None:
@@ -401,7 +487,7 @@ class FsmtPlanner:
         rot_free = ts.rotation_free(rb)
         if (
             drivable.size
-            and not self._backing_up(levels, rot_free, pose, now)
+            and not self._backing_up(levels, rot_free, pose, gx, gy, now)
             and not self._rotating(drivable, ext, rot_free, gx, gy, now)
         ):
             self._mode = "drive"
@@ -416,7 +502,13 @@ class FsmtPlanner:
         goal = pts[-1]
         if self._memory is None:
             rng = self.config.memory_range
-            self._memory = make_astar(replan_period=self.config.escape_replan_period, mark_range=rng, clear_range=rng)
+            self._memory = make_astar(
+                replan_period=self.config.escape_replan_period,
+                mark_range=rng,
+                clear_range=rng,
+                inflation_radius=self.config.memory_inflation,
+                inscribed_radius=min(self.config.memory_inflation, 0.5 * self.config.tubes.robot_width + 0.03),
+            )
             self._memory.reset(pose, goal)
         elif np.hypot(*(self._memory.goal - goal)) > 0.5:
             self._memory.goal = np.asarray(goal, dtype=np.float64).copy()
@@ -510,26 +602,41 @@ class FsmtPlanner:
         heading: float,
         pose: Optional[Any],
     ) -> int:
+        """The lexicographic ranking (see the module docstring); ``pose`` None = no visit penalty."""
         cfg = self.config
-        ex, ey = self._end[cand, 0], self._end[cand, 1]
-        c, s = self._end_c[cand], self._end_s[cand]
-        dx, dy = gx - ex, gy - ey
-        u = np.abs(c * dx + s * dy)
-        v = np.abs(-s * dx + c * dy)
         d, h = self._half
-        footprint_dist = np.hypot(np.maximum(u - d, 0.0), np.maximum(v - h, 0.0))
-        footprint_dist += cfg.extension_penalty * np.maximum(cfg.extension_required - ext[cand], 0)
-        if pose is not None:
-            footprint_dist += self._visit_penalty(cand, pose)
-        keep = footprint_dist <= footprint_dist.min() + cfg.goal_tolerance
-        lvl = levels[cand]
-        keep &= lvl >= lvl[keep].max()
-        herr = np.abs(np.arctan2(np.sin(self._end[cand, 2] - heading), np.cos(self._end[cand, 2] - heading)))
-        keep &= herr <= herr[keep].min() + cfg.heading_tolerance
-        dk = np.abs(self.tubes.kappa[cand] - self._kappa)
-        keep &= dk <= dk[keep].min() + cfg.curvature_tolerance
-        dist = np.where(keep, np.hypot(dx, dy), np.inf)
-        return int(cand[int(np.argmin(dist))])
+        use_visit = pose is not None and cfg.visit_weight > 0
+        px, py, pc, ps = (pose.x, pose.y, math.cos(pose.yaw), math.sin(pose.yaw)) if use_visit else (0.0, 0.0, 1.0, 0.0)
+        return int(
+            _rank_compiled(
+                np.ascontiguousarray(cand, dtype=np.int64),
+                self._end,
+                self._kappa_all,
+                levels,
+                ext,
+                float(gx),
+                float(gy),
+                float(heading),
+                float(self._kappa),
+                d,
+                h,
+                float(cfg.extension_required),
+                float(cfg.extension_penalty),
+                float(cfg.goal_tolerance),
+                float(cfg.heading_tolerance),
+                float(cfg.curvature_tolerance),
+                use_visit,
+                self._visits,
+                px,
+                py,
+                pc,
+                ps,
+                float(cfg.visit_extent),
+                float(cfg.visit_cell),
+                float(cfg.visit_weight),
+                float(cfg.visit_cap),
+            )
+        )
 
     def _drive(self, tube: int, levels: np.ndarray, ext: np.ndarray, frac: float, dt: float) -> Action:
         cfg = self.config
@@ -571,16 +678,35 @@ class FsmtPlanner:
             self._mode_since = now
             self._mode_pose = pose
 
-    def _backing_up(self, levels: np.ndarray, rot_free: bool, pose: Any, now: float) -> bool:
-        """Whether an ongoing back-up manoeuvre goes on (until the rotation circle is free and it went far enough)."""
+    def _backing_up(self, levels: np.ndarray, rot_free: bool, pose: Any, gx: float, gy: float, now: float) -> bool:
+        """Whether an ongoing back-up manoeuvre goes on (until the rotation circle is free and it went far enough).
+
+        A backward tube that became blocked is swapped for another free one; with none left the manoeuvre ends.
+        """
         cfg = self.config
-        if self._mode != "backup" or self._backup_tube < 0 or levels[self._backup_tube] < 0:
+        if self._mode != "backup" or self._backup_tube < 0:
             return False
         if now - self._mode_since >= cfg.backup_time_max:
             return False
         p0 = self._mode_pose
         moved = math.hypot(pose.x - p0.x, pose.y - p0.y) if p0 is not None else 0.0
-        return moved < cfg.backup_distance or not rot_free
+        if moved >= cfg.backup_distance and rot_free:
+            return False
+        if levels[self._backup_tube] < 0:
+            self._backup_tube = self._pick_backup(levels, gx, gy)
+        return self._backup_tube >= 0
+
+    def _pick_backup(self, levels: np.ndarray, gx: float, gy: float) -> int:
+        """The free backward tube with the most clearance that turns the robot most toward the goal (-1: none)."""
+        bwd = self._bwd
+        free = bwd[levels[bwd] >= 0]
+        if not free.size:
+            return -1
+        lvl = levels[free]
+        top = free[lvl == lvl.max()]
+        bearing = math.atan2(gy, gx)
+        err = np.abs(np.arctan2(np.sin(self._end[top, 2] - bearing), np.cos(self._end[top, 2] - bearing)))
+        return int(top[int(np.argmin(err))])
 
     def _rotating(
         self, drivable: np.ndarray, ext: np.ndarray, rot_free: bool, gx: float, gy: float, now: float
@@ -614,7 +740,7 @@ class FsmtPlanner:
             self._last_stuck = now
             self._escape_t = -math.inf  # replan the memory path now
             self._rot_dir = 0.0
-        if self._backing_up(levels, rot_free, pose, now):
+        if self._backing_up(levels, rot_free, pose, gx, gy, now):
             return self._backup(self._backup_tube, dt)
         if rot_free:
             if self._mode != "rotate" or self._rot_dir == 0.0:
@@ -623,17 +749,11 @@ class FsmtPlanner:
             self.debug.update(mode="rotate", direction=self._rot_dir)
             self._kappa = 0.0
             return self._command(0.0, self._rot_dir * cfg.rotate_speed, dt)
-        bwd = self._bwd
-        free = bwd[levels[bwd] >= 0]
-        if free.size:
-            lvl = levels[free]
-            top = free[lvl == lvl.max()]
-            # Among the widest, the one whose end heading turns the robot toward the goal.
-            bearing = math.atan2(gy, gx)
-            err = np.abs(np.arctan2(np.sin(self._end[top, 2] - bearing), np.cos(self._end[top, 2] - bearing)))
-            self._backup_tube = int(top[int(np.argmin(err))])
+        tube = self._pick_backup(levels, gx, gy)
+        if tube >= 0:
+            self._backup_tube = tube
             self._set_mode("backup", pose, now)
-            return self._backup(self._backup_tube, dt)
+            return self._backup(tube, dt)
         self._set_mode("stuck", pose, now)
         self._log.warn("stuck", "no forward or backward tube free and the rotation circle is blocked; stopping")
         return self._stop("stuck")

@@ -346,7 +346,7 @@ class AStarPlanner:
         sel = (along <= self.config.check_distance) & (d[i0:] >= self.config.check_skip)
         if not np.any(sel):
             return False
-        return bool(np.any(self.costmap.distance_at(ahead[sel]) < self.config.costmap.inflation_radius))
+        return bool(np.any(self.costmap.distance_at(ahead[sel]) < self.config.costmap.inscribed_radius))
 
     def replan(self, pose: Pose2D, stamp: float) -> PlanResult:
         """Searches a new plan from ``pose`` now; on failure keeps the previous plan."""

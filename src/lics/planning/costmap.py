@@ -7,8 +7,10 @@ the whole BARN course fits in one window): when its wanted centre moves more tha
 contents are shifted by whole cells and the uncovered band is reset to free.
 
 Inflation uses OpenCV's distance transform: ``distance`` is the Euclidean distance (m) from every cell to the
-nearest occupied cell; cells closer than ``inflation_radius`` are lethal and ``cost`` adds a penalty that falls
-quadratically to zero at ``cost_radius`` (A* keeps away from obstacles where it can).
+nearest occupied cell. Cells closer than ``inscribed_radius`` are lethal (never entered); the band up to
+``inflation_radius`` is passable at a high cost (``1 + cost_weight + band_penalty`` per step), so a plan squeezes
+through a narrow gap only when there is no other way; beyond it the penalty falls quadratically to zero at
+``cost_radius`` (A* keeps away from obstacles where it can).
 
 Grid layout: arrays are ``(ny, nx)``, row = y, column = x; cell ``(iy, ix)`` covers
 ``[x0 + ix·res, x0 + (ix+1)·res) × [y0 + iy·res, ...)``.
@@ -39,9 +41,11 @@ class CostmapConfig:
         resolution: cell size, m.
         size_x: window width along odom x, m.
         size_y: window height along odom y, m.
-        inflation_radius: cells closer than this to an obstacle are lethal, m (≥ the robot's inscribed radius).
+        inscribed_radius: cells closer than this to an obstacle are lethal, m (about the robot's half width).
+        inflation_radius: cells closer than this are passable only at ``band_penalty`` extra cost, m.
         cost_radius: the avoidance penalty reaches zero at this distance, m.
-        cost_weight: penalty per metre of travel at the lethal boundary (1 = doubles the step cost).
+        cost_weight: penalty per metre of travel at the inflation boundary (1 = doubles the step cost).
+        band_penalty: extra step cost inside the inflation band (on top of ``cost_weight``).
         mark_range: returns farther than this are not marked, m.
         clear_range: free space is cleared up to this range (no-return beams clear up to it), m.
         recenter_distance: the window shifts when its wanted centre moves this far, m.
@@ -53,9 +57,11 @@ class CostmapConfig:
     resolution: float = 0.05  # m
     size_x: float = 12.0  # m
     size_y: float = 16.0  # m
+    inscribed_radius: float = 0.25  # m
     inflation_radius: float = 0.30  # m
     cost_radius: float = 0.75  # m
     cost_weight: float = 3.0  # dimensionless
+    band_penalty: float = 10.0  # dimensionless
     mark_range: float = 8.0  # m
     clear_range: float = 8.0  # m
     recenter_distance: float = 1.0  # m
@@ -70,10 +76,13 @@ class CostmapConfig:
             val = getattr(self, name)
             if not (val >= 10 * self.resolution and val <= 200.0):
                 raise CostmapError("%s=%r m must be in [10·resolution, 200]" % (name, val))
-        if not (0.0 < self.inflation_radius < self.cost_radius):
+        if not (0.0 < self.inscribed_radius <= self.inflation_radius < self.cost_radius):
             raise CostmapError(
-                "need 0 < inflation_radius (%r) < cost_radius (%r)" % (self.inflation_radius, self.cost_radius)
+                "need 0 < inscribed_radius (%r) <= inflation_radius (%r) < cost_radius (%r)"
+                % (self.inscribed_radius, self.inflation_radius, self.cost_radius)
             )
+        if self.band_penalty < 0:
+            raise CostmapError("band_penalty=%r must be ≥ 0" % (self.band_penalty,))
         if self.cost_weight < 0:
             raise CostmapError("cost_weight=%r must be ≥ 0" % (self.cost_weight,))
         if not (self.mark_range > 0 and self.clear_range > 0):
@@ -242,7 +251,12 @@ class Costmap:
 
     @property
     def lethal(self) -> np.ndarray:
-        """``(ny, nx)`` bool: cells within ``inflation_radius`` of an obstacle."""
+        """``(ny, nx)`` bool: cells within ``inscribed_radius`` of an obstacle (never entered)."""
+        return self.distance < self.config.inscribed_radius
+
+    @property
+    def inflated(self) -> np.ndarray:
+        """``(ny, nx)`` bool: cells within ``inflation_radius`` of an obstacle (lethal ones included)."""
         return self.distance < self.config.inflation_radius
 
     @property
@@ -252,7 +266,9 @@ class Costmap:
             cfg = self.config
             d = self.distance
             t = np.clip((cfg.cost_radius - d) / (cfg.cost_radius - cfg.inflation_radius), 0.0, 1.0)
-            self._cost = (1.0 + cfg.cost_weight * t * t).astype(np.float32)
+            cost = 1.0 + cfg.cost_weight * t * t
+            cost[d < cfg.inflation_radius] += cfg.band_penalty
+            self._cost = cost.astype(np.float32)
         return self._cost
 
     def distance_at(self, points: np.ndarray) -> np.ndarray:
