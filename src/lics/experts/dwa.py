@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from dataclasses import dataclass, fields
 from typing import Any, Dict, Optional, Tuple
 
@@ -35,6 +34,7 @@ import cv2
 import numpy as np
 
 from lics.geometry import resample_ranges
+from lics.logutil import ThrottledLogger
 from lics.types import STOP, Action, Observation
 
 try:
@@ -232,18 +232,6 @@ else:  # pragma: no cover
     _score_compiled = _score_kernel
 
 
-class _Throttle:
-    def __init__(self, period: float = 5.0) -> None:
-        self.period = period
-        self._last: Dict[str, float] = {}
-
-    def warn(self, key: str, message: str, *args: Any) -> None:
-        now = time.monotonic()
-        if now - self._last.get(key, -math.inf) >= self.period:
-            self._last[key] = now
-            LOG.warning("dwa: " + message, *args)
-
-
 class DwaPlanner:
     """The ``dwa`` :class:`~lics.policies.Policy`.
 
@@ -275,7 +263,7 @@ class DwaPlanner:
         )
         self._outline = np.unique(np.round(outline, 6), axis=0)
         self._inscribed = h
-        self._log = _Throttle()
+        self._log = ThrottledLogger(LOG, "dwa: ")
         self.debug: Dict[str, Any] = {}
         self.reset()
 

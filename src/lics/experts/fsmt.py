@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from dataclasses import dataclass, fields, replace
 from typing import Any, Dict, List, Optional, Tuple
 
@@ -53,6 +52,7 @@ except ImportError:  # pragma: no cover
 
 from lics.experts.tubes import TubeSet, TubeSetConfig, build_tubes
 from lics.geometry import local_goal, resample_ranges
+from lics.logutil import ThrottledLogger
 from lics.types import BARN_SCAN, STOP, Action, Observation, Path, Scan, ScanSpec
 
 __all__ = ["FsmtConfig", "FsmtError", "FsmtPlanner", "make_fsmt"]
@@ -314,20 +314,6 @@ else:  # pragma: no cover
     _rank_compiled = _rank_kernel
 
 
-class _Throttle:
-    """Logs each message key at most once per ``period`` seconds of wall time."""
-
-    def __init__(self, period: float = 5.0) -> None:
-        self.period = period
-        self._last: Dict[str, float] = {}
-
-    def warn(self, key: str, message: str, *args: Any) -> None:
-        now = time.monotonic()
-        if now - self._last.get(key, -math.inf) >= self.period:
-            self._last[key] = now
-            LOG.warning("fsmt: " + message, *args)
-
-
 class FsmtPlanner:
     """The ``fsmt`` :class:`~lics.policies.Policy`.
 
@@ -345,7 +331,7 @@ class FsmtPlanner:
         self._fwd = np.nonzero(self.tubes.forward)[0]
         self._bwd = np.nonzero(~self.tubes.forward)[0]
         self._prepare_geometry()
-        self._log = _Throttle()
+        self._log = ThrottledLogger(LOG, "fsmt: ")
         self.debug: Dict[str, Any] = {}
         self.reset()
 

@@ -3,34 +3,11 @@
 from __future__ import annotations
 
 import logging
-import time
-from typing import Callable, Dict, Optional
+from typing import Optional
+
+from lics.logutil import Throttle
 
 __all__ = ["RosLogHandler", "Throttle", "install_ros_logging"]
-
-
-class Throttle:
-    """Says whether a message of a given kind may be logged now (at most once per ``period`` per kind).
-
-    Args:
-        period: s between two messages of the same kind.
-        clock: time source (wall clock by default, so sim time at 10× does not flood the log).
-    """
-
-    def __init__(self, period: float = 2.0, clock: Callable[[], float] = time.monotonic) -> None:
-        self.period = float(period)
-        self.clock = clock
-        self._last: Dict[str, float] = {}
-        self.counts: Dict[str, int] = {}
-
-    def __call__(self, kind: str) -> bool:
-        self.counts[kind] = self.counts.get(kind, 0) + 1
-        now = self.clock()
-        last = self._last.get(kind)
-        if last is None or now - last >= self.period:
-            self._last[kind] = now
-            return True
-        return False
 
 
 class RosLogHandler(logging.Handler):
