@@ -25,7 +25,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -33,6 +32,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from lics.executor import SerialExecutor
+from lics.fileutil import atomic_write_text
 
 __all__ = [
     "BenchConfig",
@@ -540,19 +540,6 @@ def _plot(result: BenchResult, metric: str, ylabel: str, path: str, scale: float
         plt.close(fig)
 
 
-def _atomic_text(path: str, text: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_outputs(
     result: BenchResult, out_dir: str, command: str = "", argv: Optional[List[str]] = None
 ) -> Dict[str, str]:
@@ -587,7 +574,7 @@ def write_outputs(
         "time_png": os.path.join(out_dir, "time.png"),
         "score_png": os.path.join(out_dir, "score.png"),
     }
-    _atomic_text(paths["results"], json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    atomic_write_text(paths["results"], json.dumps(doc, indent=1, allow_nan=False) + "\n")
     lines = []
     last = None
     for t in result.trials:
@@ -597,8 +584,8 @@ def write_outputs(
             lines.append("# policy=%s planner=%s max_v=%g safety=%s" % (key[0], key[1], key[2], safety))
             last = key
         lines.append(t["out_line"])
-    _atomic_text(paths["out"], "\n".join(lines) + "\n")
-    _atomic_text(paths["summary"], render_summary(result, command))
+    atomic_write_text(paths["out"], "\n".join(lines) + "\n")
+    atomic_write_text(paths["summary"], render_summary(result, command))
     _plot(result, "success", "success rate (%)", paths["success_png"], scale=100.0)
     _plot(result, "avg_time", "avg time of successes (s)", paths["time_png"])
     _plot(result, "avg_score", "avg score", paths["score_png"])

@@ -36,6 +36,7 @@ from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tupl
 import numpy as np
 
 from lics.barn import aggregate
+from lics.fileutil import atomic_write_text
 
 __all__ = [
     "DEFAULT_EXPERTS",
@@ -1196,20 +1197,6 @@ def replace_section(text: str, name: str, body: str) -> str:
     return text[: i + len(begin)] + "\n" + body + text[j:]
 
 
-def _atomic_write(path: str, text: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".report.", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_report(
     records: Sequence[TrialRecord],
     sources: List[Dict[str, Any]],
@@ -1275,7 +1262,7 @@ def write_report(
     md = render_markdown(report, commands)
     files["tables"] = os.path.join(out, "tables.md")
     files["report"] = os.path.join(out, "report.json")
-    _atomic_write(files["tables"], md)
+    atomic_write_text(files["tables"], md)
     text = None
     if model_card:
         try:
@@ -1299,7 +1286,7 @@ def write_report(
         files["model_card"] = model_card
     report["files"] = files
     report["wall_s"] = round(_time.time() - t0, 2)
-    _atomic_write(files["report"], json.dumps(report, indent=1, sort_keys=False, allow_nan=False) + "\n")
+    atomic_write_text(files["report"], json.dumps(report, indent=1, sort_keys=False, allow_nan=False) + "\n")
     if model_card and text is not None:
         target = report["model_card"]["assets"]
         if os.path.abspath(target) != os.path.abspath(out):
@@ -1321,7 +1308,7 @@ def write_report(
                 body,
             )
 
-        _atomic_write(model_card, replace_section(text, section, section_body(model_card, card_tables, True)))
+        atomic_write_text(model_card, replace_section(text, section, section_body(model_card, card_tables, True)))
         if readme and readme_text is not None:
-            _atomic_write(readme, replace_section(readme_text, section, section_body(readme, readme_tables, False)))
+            atomic_write_text(readme, replace_section(readme_text, section, section_body(readme, readme_tables, False)))
     return report

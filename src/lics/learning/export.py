@@ -22,6 +22,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from lics.fileutil import atomic_write_bytes
+
 __all__ = [
     "AUTO_ORDER",
     "Batch1Transformer",
@@ -169,7 +171,7 @@ def export_onnx(model: nn.Module, beams: int, path: Optional[str] = None, dynami
             entry.key, entry.value = str(k), str(v)
         data = proto.SerializeToString()
     if path:
-        _atomic_write(path, data)
+        atomic_write_bytes(path, data)
     return data
 
 
@@ -189,14 +191,6 @@ def export_torchscript(model: nn.Module, beams: int, path: Optional[str] = None)
         torch.jit.save(frozen, tmp)
         os.replace(tmp, path)
     return frozen
-
-
-def _atomic_write(path: str, data: bytes) -> None:
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp"
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
 
 
 class TorchRunner:

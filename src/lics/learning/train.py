@@ -30,6 +30,7 @@ import torch.nn.functional as F
 
 from lics.data.features import InputSpec
 from lics.data.reader import DemoDataset
+from lics.fileutil import atomic_write_text
 from lics.learning import fused
 from lics.learning.checkpoint import CheckpointError, read_resume_state, save_checkpoint
 from lics.learning.dataset import TensorData, batches
@@ -119,13 +120,6 @@ def output_paths(out: str) -> Dict[str, str]:
     """The files a run writes next to ``out``."""
     stem = out[:-3] if out.endswith(".pt") else out
     return {"best": out, "last": stem + ".last.pt", "log": stem + ".log.json", "png": stem + ".loss.png"}
-
-
-def _atomic_json(path: str, obj: Any) -> None:
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=1, sort_keys=True)
-    os.replace(tmp, path)
 
 
 def _plot(history: List[Dict[str, Any]], path: str, title: str) -> None:
@@ -341,7 +335,7 @@ def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
         summary.update({"epochs_done": epoch, "best_epoch": best["epoch"], "best_loss": best["val"],
                         "history": history, "data": {k: v for k, v in data_summary.items() if k != "bag_names"},
                         "train_samples_per_s": _median([h["samples_per_s"] for h in history])})
-        _atomic_json(paths["log"], summary)
+        atomic_write_text(paths["log"], json.dumps(summary, indent=1, sort_keys=True))
         _plot(history, paths["png"], "%s (%d params)" % (mc.arch, n_params))
         log.info("epoch %d: train %.5f val %s (%.0f samples/s)", epoch, train_loss,
                  "%.5f" % val if len(va) else "-", rec["samples_per_s"] or 0)
