@@ -33,6 +33,7 @@ from typing import Any, Dict, Optional, Tuple
 import cv2
 import numpy as np
 
+from lics.experts.plan_input import plan_points
 from lics.geometry import resample_ranges
 from lics.logutil import ThrottledLogger
 from lics.types import STOP, Action, Observation
@@ -398,17 +399,9 @@ class DwaPlanner:
     # ------------------------------------------------------------------ the step
     def _act(self, obs: Observation) -> Action:
         cfg = self.config
-        plan = obs.plan
-        if plan is None or len(plan) == 0:
-            self._log.warn("plan", "no plan (or an empty one); stopping")
-            return self._stop("no-plan")
-        if plan.frame_id != "odom":
-            self._log.warn("frame", "plan is in frame %r, expected 'odom'; stopping", plan.frame_id)
-            return self._stop("plan-frame")
-        pts = np.asarray(plan.points, dtype=np.float64)
-        if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
-            self._log.warn("plan-shape", "plan points have shape %s or are not finite; stopping", pts.shape)
-            return self._stop("bad-plan")
+        pts, why = plan_points(obs.plan, self._log)
+        if pts is None:
+            return self._stop(why)
         pose = obs.pose
         if not all(math.isfinite(x) for x in (pose.x, pose.y, pose.yaw)):
             self._log.warn("pose", "pose is not finite; stopping")
