@@ -101,6 +101,24 @@ def test_fused_relu_dropout_statistics_gradient_and_seeding():
     assert torch.equal(fused.dropout(x, 0.5, training=False), x)
 
 
+def test_fused_dropout_backward_recomputes_the_mask_and_ignores_thread_count():
+    w = torch.randn(100_000, requires_grad=True)
+    fused.seed(11)
+    fused.set_threads(1)
+    z = fused.dropout(w, 0.25)
+    z.backward(torch.full_like(z, 3.0))
+    kept = z != 0
+    assert torch.equal(w.grad, kept.float() * 3.0 / 0.75)  # the mask forward used, recomputed from its key
+    fused.seed(11)
+    fused.set_threads(2)
+    assert torch.equal(fused.dropout(w.detach(), 0.25), z.detach())
+    # neighbouring elements and successive calls draw independent masks
+    m = kept.float().numpy()
+    assert abs(float(np.corrcoef(m[:-1], m[1:])[0, 1])) < 0.02
+    m2 = (fused.dropout(w.detach(), 0.25) != 0).float().numpy()
+    assert abs(float(np.corrcoef(m, m2)[0, 1])) < 0.02
+
+
 # ------------------------------------------------------------------------------------------------ checkpoints --
 def _save(tmp_path, arch="transformer", name="m.pt", **cfg):
     torch.manual_seed(1)

@@ -14,6 +14,7 @@ from lics.data.reader import read_bag
 from lics.data.record import RecordConfig, RecordError, bag_name, record
 from lics.planning.base import StaticPlanner
 from lics.policies import make_policy
+from lics.types import Action
 from lics.world import World, load_world, wall_cylinders, write_world
 
 
@@ -110,3 +111,38 @@ def test_record_cli_defaults_and_run(worlds, tmp_path, capsys):
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["bags_written"] == 2 and summary["trials_per_min"] > 0
+
+
+class _Creep:
+    """A driver that only creeps forward: what it executes must differ from the expert's labels."""
+
+    name = "creep"
+
+    def reset(self):
+        self.calls = 0
+
+    def act(self, obs):
+        self.calls += 1
+        return Action(0.2, 0.0)
+
+
+def test_a_driver_drives_while_the_expert_labels(worlds):
+    world = load_world(worlds, 0)
+    expert = make_policy("goal", max_v=1.0, max_w=1.0)
+    driver = _Creep()
+    steps = []
+    result = run_trial(world, expert, StaticPlanner(), TrialConfig(max_v=2.0, max_w=3.14, timeout=3.0, seed=1),
+                       on_step=steps.append, driver=driver)
+    assert driver.calls == len(steps) > 10
+    assert all(s.executed.v == 0.2 and s.executed.w == 0.0 for s in steps)
+    assert max(s.command.v for s in steps) > 0.5  # the labels are the expert's own actions
+    assert result.outcome == "timeout"  # the creeping driver's trial, not the expert's
+
+
+def test_keep_failed_keeps_the_bags_of_failed_trials_with_their_outcome(worlds, tmp_path):
+    cfg = RecordConfig(expert="goal", planner="static", trials=1, max_attempts=2, timeout=0.5, keep_failed=True)
+    out = str(tmp_path / "d")
+    s = record(worlds, [0], out, cfg)
+    assert s["bags_written"] == 1 and s["outcomes"] == {"timeout": 1} and s["worlds_short"] == []
+    m = read_bag(os.path.join(out, bag_name(0, 0))).meta
+    assert m.success is False and m.timeout is True and m.collided is False

@@ -206,6 +206,7 @@ def run_trial(
     config: Optional[TrialConfig] = None,
     safety: Optional[SafetyFilter] = None,
     on_step: Optional[Callable[[StepRecord], None]] = None,
+    driver: Optional[Policy] = None,
 ) -> TrialResult:
     """Runs one BARN trial of ``policy`` in ``world`` and returns its result.
 
@@ -217,6 +218,9 @@ def run_trial(
         config: trial settings.
         safety: optional filter applied to every command before it is executed.
         on_step: called with a :class:`StepRecord` every control step (recorders, viewers).
+        driver: when given, this policy drives (its action + execution noise is executed) while ``policy`` only
+            labels every step (``StepRecord.command``): DAgger-style data collection, where the expert labels the
+            states the learner visits. The result is then the driver's.
     """
     cfg = config or TrialConfig()
     cfg.check()
@@ -232,6 +236,8 @@ def run_trial(
     goal = goal_odom()
     pose0, _ = sim.odometry()
     policy.reset()
+    if driver is not None:
+        driver.reset()
     planner.reset(pose0, goal)
     dt = 1.0 / cfg.control_rate
     try:
@@ -270,7 +276,14 @@ def run_trial(
         except Exception:
             log.exception("policy %s raised at t=%.2f: STOP for this step", getattr(policy, "name", "?"), t)
             cmd = STOP
-        v, w = cmd.v, cmd.w
+        drive = cmd
+        if driver is not None:
+            try:
+                drive = _safe_action(driver.act(obs), "driver %s" % getattr(driver, "name", "?"))
+            except Exception:
+                log.exception("driver %s raised at t=%.2f: STOP for this step", getattr(driver, "name", "?"), t)
+                drive = STOP
+        v, w = drive.v, drive.w
         if cfg.exec_noise > 0:
             nv, nw = exec_rng.normal(0.0, cfg.exec_noise, 2)
             v, w = v + nv, w + nw

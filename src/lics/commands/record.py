@@ -41,6 +41,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compression", default="none", choices=["none", "bz2"], help="bag compression")
     parser.add_argument("--opt", action="append", default=[], metavar="KEY=VALUE",
                         help="expert option (repeatable)")
+    parser.add_argument("--driver", default="",
+                        help="policy that drives while the expert labels (DAgger-style), e.g. lics")
+    parser.add_argument("--driver-opt", action="append", default=[], metavar="KEY=VALUE",
+                        help="driver option (repeatable), e.g. model=models/lics.pt")
+    parser.add_argument("--keep-failed", action="store_true",
+                        help="keep the bags of collided / timed-out trials too (useful with --driver)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -55,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
             expert=args.expert, noise=args.noise, max_v=args.max_v, max_w=args.max_w, lookahead=args.lookahead,
             planner=args.planner, trials=args.trials, max_attempts=args.max_attempts, seed=args.seed,
             timeout=args.timeout, compression=args.compression, expert_options=parse_options(args.opt),
+            driver=args.driver, driver_options=parse_options(args.driver_opt), keep_failed=args.keep_failed,
         ).check()
         indices = split_indices(args.split, args.worlds)
         summary = record(args.worlds, indices, args.out, config, workers=max(1, args.workers),

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 
 from lics.commands.dataset import add_reader_arguments, reader_config
@@ -23,7 +24,9 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", required=True, help="bag folder, one bag, or a .npz from `lics dataset`")
+    parser.add_argument("--data", required=True, action="append",
+                        help="bag folder, one bag, or a .npz from `lics dataset`; repeat to train on several "
+                             "(e.g. A*-plan and static-plan demonstrations)")
     parser.add_argument("--out", required=True, help="best checkpoint, e.g. models/lics.pt")
     parser.add_argument("--arch", default="transformer", choices=["transformer", "mlp", "rnn", "lstm"])
     parser.add_argument("--epochs", type=int, default=30)
@@ -46,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from lics.commands.sim import parse_options
-    from lics.data.reader import ReaderError, load_dataset
+    from lics.data.reader import DemoDataset, ReaderError, load_dataset
     from lics.learning.checkpoint import CheckpointError
     from lics.learning.models import ModelConfig, ModelError
     from lics.learning.train import TrainConfig, TrainError, train
@@ -60,8 +63,12 @@ def run(args: argparse.Namespace) -> int:
         tc = TrainConfig(epochs=args.epochs, batch=args.batch, lr=args.lr, weight_decay=args.weight_decay,
                          schedule=args.schedule, val_frac=args.val_frac, split_by=args.split_by, seed=args.seed,
                          threads=args.threads, device=args.device).check()
-        ds = load_dataset(args.data, reader_config(args), workers=max(1, args.workers),
-                          progress=not args.no_progress)
+        parts = [load_dataset(d, reader_config(args), workers=max(1, args.workers), progress=not args.no_progress)
+                 for d in args.data]
+        names = [os.path.splitext(os.path.basename(os.path.normpath(d)))[0] for d in args.data]
+        if len(set(names)) < len(names):
+            names = ["%d-%s" % (i, n) for i, n in enumerate(names)]
+        ds = DemoDataset.concat(parts, names)
         summary = train(ds, args.out, mc, tc, resume=args.resume, progress=not args.no_progress,
                         lookahead=args.lookahead)
     except (ReaderError, ModelError, TrainError, CheckpointError, ValueError) as exc:

@@ -398,6 +398,33 @@ class DemoDataset:
             "bag_names": [b["name"] for b in self.bags][:2000],
         }
 
+    @classmethod
+    def concat(cls, parts: Sequence[DemoDataset], names: Optional[Sequence[str]] = None) -> DemoDataset:
+        """One data set of several (e.g. demonstrations recorded with the A* and with the static plan).
+
+        Every part must have the same input spec. Bag names get ``names[i] + '/'`` in front (default: the part's
+        index) so they stay unique; a world keeps its name, so a split by world holds it out of every part.
+        """
+        if not parts:
+            raise ReaderError("no data sets to concatenate")
+        spec = parts[0].spec
+        for i, p in enumerate(parts[1:], 1):
+            if asdict(p.spec) != asdict(spec):
+                raise ReaderError("data set %d has input spec %s, data set 0 has %s; rebuild them with the same "
+                                  "--beams/--laser-clip/--lookahead" % (i, asdict(p.spec), asdict(spec)))
+        if len(parts) == 1:
+            return parts[0]
+        names = list(names) if names is not None else [str(i) for i in range(len(parts))]
+        bags: List[Dict[str, Any]] = []
+        index = []
+        for name, p in zip(names, parts):
+            index.append(p.bag_index.astype(np.int32) + len(bags))
+            bags += [{**b, "name": "%s/%s" % (name, b["name"])} for b in p.bags]
+        return cls(scans=np.concatenate([p.scans for p in parts]), goals=np.concatenate([p.goals for p in parts]),
+                   actions=np.concatenate([p.actions for p in parts]),
+                   velocities=np.concatenate([p.velocities for p in parts]), bag_index=np.concatenate(index),
+                   bags=bags, spec=spec)
+
     def save(self, path: str, key: str = "") -> None:
         """Writes the cache ``.npz`` (write-then-rename)."""
         d = os.path.dirname(os.path.abspath(path))

@@ -51,6 +51,12 @@ class RecordConfig:
         control_rate: Hz.
         compression: ``none`` or ``bz2``.
         expert_options: extra keyword options for the expert factory.
+        driver: optional policy name that drives instead of the expert (DAgger-style aggregation: the expert
+            still labels every step, on the states the driver -- typically a trained LiCS model -- visits).
+        driver_options: keyword options of the driver (e.g. ``model``).
+        keep_failed: also keep the bags of trials that collided or timed out (the labels are the expert's
+            either way; with a driver, those are exactly the states worth labelling). Each kept bag counts
+            towards ``trials``.
     """
 
     expert: str = "fsmt"
@@ -66,6 +72,9 @@ class RecordConfig:
     control_rate: float = 20.0
     compression: str = "none"
     expert_options: Dict[str, Any] = field(default_factory=dict)
+    driver: str = ""
+    driver_options: Dict[str, Any] = field(default_factory=dict)
+    keep_failed: bool = False
 
     def check(self) -> RecordConfig:
         if not (self.noise >= 0 and math.isfinite(self.noise)):
@@ -107,6 +116,14 @@ def _make_expert(config: RecordConfig):
         return make_policy(config.expert, config.max_v, config.max_w, **opts)
 
 
+def _make_driver(config: RecordConfig):
+    from lics.policies import make_policy
+
+    if not config.driver:
+        return None
+    return make_policy(config.driver, config.max_v, config.max_w, **dict(config.driver_options))
+
+
 def record_world(worlds_dir: str, index: int, out_dir: str, config: RecordConfig) -> Dict[str, Any]:
     """Records up to ``config.trials`` successful demonstrations on one world.
 
@@ -122,6 +139,7 @@ def record_world(worlds_dir: str, index: int, out_dir: str, config: RecordConfig
     world = load_world(worlds_dir, index)
     attempts: List[Dict[str, Any]] = []
     successes = written = existing = 0
+    driver = _make_driver(config)
     for a in range(config.max_attempts):
         if successes >= config.trials:
             break
@@ -137,17 +155,19 @@ def record_world(worlds_dir: str, index: int, out_dir: str, config: RecordConfig
         steps: List[Any] = []
         ta = time.perf_counter()
         result = run_trial(world, _make_expert(config), make_planner(config.planner), trial, safety=None,
-                           on_step=steps.append)
+                           on_step=steps.append, driver=driver)
         rec = {"attempt": a, "seed": seed, "outcome": result.outcome, "time": round(result.time, 3),
                "steps": result.steps, "sim_wall_s": round(time.perf_counter() - ta, 3), "bag": None}
-        if result.success and not result.collided:
+        if (result.success and not result.collided) or (config.keep_failed and steps):
             meta = BagMeta(
                 source="sim", expert=config.expert, label_topic=TOPIC_LABEL, world=world.name,
                 world_index=world.index, noise_sigma=config.noise, max_v=config.max_v, max_w=config.max_w,
-                lookahead=config.lookahead, planner=config.planner, seed=seed, success=True, collided=False,
-                timeout=False, time=float(result.time), nav_metric=float(result.nav_metric), steps=len(steps),
+                lookahead=config.lookahead, planner=config.planner, seed=seed, success=bool(result.success),
+                collided=bool(result.collided), timeout=result.outcome == "timeout", time=float(result.time),
+                nav_metric=float(result.nav_metric), steps=len(steps),
                 extra={"control_rate": config.control_rate, "attempt": a, "worlds_dir": os.path.abspath(worlds_dir),
-                       "optimal_time": float(result.optimal_time)},
+                       "optimal_time": float(result.optimal_time), "driver": config.driver or config.expert,
+                       "driver_options": {k: str(v) for k, v in config.driver_options.items()}},
             )
             write_trial_bag(path, steps, meta, compression=config.compression)
             rec["bag"] = os.path.basename(path)

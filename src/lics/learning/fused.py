@@ -2,9 +2,11 @@
 
 On a CPU a training step of the default Transformer is memory-bound, and ``nn.Dropout`` makes it worse: a
 mask from torch's mt19937 ``bernoulli_``, a float mask, two multiplications. Here one numba pass reads the input,
-draws the random bytes inline (splitmix64, one 64-bit draw per 8 elements), writes the output and a one-byte
-mask; backward is one pass over the gradient. Masks are deterministic given :func:`seed` and the call order,
-whatever the number of threads (each block of 4096 elements has its own stream).
+draws each element's random byte inline from a counter-based hash (lowbias32 of the element index and a per-call
+key; the loop vectorises) and writes the output; no mask is stored: backward recomputes it from the key (or, for
+ReLU + dropout, reads it off the saved output). Masks are deterministic given :func:`seed` and the call order,
+whatever the number of threads. 1.3 ms single-threaded for the 2.4 M-element FFN activation of a batch of 256
+(the previous splitmix64 block kernel: 5.6 ms; ``F.dropout(F.relu(x))``: 36 ms).
 
 Maths is that of inverted dropout: an element is kept with probability ``1 - p`` (``p`` rounded to a multiple
 of 1/256) and scaled by ``1 / (1 - p)``. Without numba, or off the CPU, or for other dtypes, the same functions
@@ -58,47 +60,40 @@ def _next_key() -> int:
 if _nb is not None:
 
     @_nb.njit(cache=True, inline="always")
-    def _splitmix(z):  # pragma: no cover - compiled
-        z = (z + np.uint64(0x9E3779B97F4A7C15)) & np.uint64(0xFFFFFFFFFFFFFFFF)
-        r = z
-        r = ((r ^ (r >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & np.uint64(0xFFFFFFFFFFFFFFFF)
-        r = ((r ^ (r >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & np.uint64(0xFFFFFFFFFFFFFFFF)
-        return z, r ^ (r >> np.uint64(31))
+    def _hash(i, key):  # pragma: no cover - compiled
+        # lowbias32 (a full-avalanche 32-bit integer hash) of the element index mixed with the call's key: a
+        # counter-based stream, so every element is independent of the thread that computes it and the loop
+        # vectorises (8 lanes of 32-bit multiplies on AVX2).
+        h = np.uint32(np.uint32(i) * np.uint32(0x9E3779B9)) ^ key
+        h = np.uint32(h ^ (h >> np.uint32(16)))
+        h = np.uint32(h * np.uint32(0x7FEB352D))
+        h = np.uint32(h ^ (h >> np.uint32(15)))
+        h = np.uint32(h * np.uint32(0x846CA68B))
+        return np.uint32(h ^ (h >> np.uint32(16)))
 
-    @_nb.njit(cache=True, parallel=True, fastmath=True)
-    def _fwd(x, out, mask, key, threshold, scale, relu):  # pragma: no cover - compiled
-        n = x.shape[0]
-        nblocks = (n + 4095) // 4096
-        for b in _nb.prange(nblocks):
-            z = np.uint64(key) ^ (np.uint64(b) * np.uint64(0xD1B54A32D192ED03))
-            start = b * 4096
-            stop = min(n, start + 4096)
-            bits = np.uint64(0)
-            for i in range(start, stop):
-                if (i - start) % 8 == 0:
-                    z, bits = _splitmix(z)
-                byte = bits & np.uint64(0xFF)
-                bits = bits >> np.uint64(8)
-                v = x[i]
-                keep = byte >= np.uint64(threshold)
-                if relu and v <= 0.0:
-                    keep = False
-                if keep:
-                    out[i] = v * scale
-                    mask[i] = 1
-                else:
-                    out[i] = 0.0
-                    mask[i] = 0
+    @_nb.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
+    def _fwd(x, out, key, threshold, scale, relu):  # pragma: no cover - compiled
+        k = np.uint32(key & 0xFFFFFFFF)
+        thr = np.uint32(threshold << 24)
+        for i in _nb.prange(x.shape[0]):
+            v = x[i]
+            keep = _hash(i, k) >= thr
+            if relu:
+                keep = keep and v > 0.0
+            out[i] = v * scale if keep else np.float32(0.0)
 
-    @_nb.njit(cache=True, parallel=True, fastmath=True)
-    def _bwd(g, mask, out, scale):  # pragma: no cover - compiled
-        n = g.shape[0]
-        nblocks = (n + 4095) // 4096
-        for b in _nb.prange(nblocks):
-            start = b * 4096
-            stop = min(n, start + 4096)
-            for i in range(start, stop):
-                out[i] = g[i] * scale if mask[i] else 0.0
+    @_nb.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
+    def _bwd(g, y, out, key, threshold, scale, relu):  # pragma: no cover - compiled
+        # relu: an element passed iff its output is non-zero (kept and positive); plain dropout: the same mask
+        # is recomputed from the key, so forward saves no mask at all.
+        k = np.uint32(key & 0xFFFFFFFF)
+        thr = np.uint32(threshold << 24)
+        for i in _nb.prange(g.shape[0]):
+            if relu:
+                keep = y[i] != 0.0
+            else:
+                keep = _hash(i, k) >= thr
+            out[i] = g[i] * scale if keep else np.float32(0.0)
 
 
 def _threshold(p: float) -> Tuple[int, float]:
@@ -112,25 +107,31 @@ class _FusedDropout(torch.autograd.Function):
         threshold, scale = _threshold(p)
         xc = x.contiguous()
         out = torch.empty_like(xc)
-        mask = torch.empty(xc.shape, dtype=torch.uint8)
-        _fwd(xc.view(-1).numpy(), out.view(-1).numpy(), mask.view(-1).numpy(), _next_key(), threshold,
-             np.float32(scale), relu)
-        ctx.save_for_backward(mask)
-        ctx.scale = scale
+        key = _next_key()
+        _fwd(xc.view(-1).numpy(), out.view(-1).numpy(), key, threshold, np.float32(scale), relu)
+        ctx.save_for_backward(out if relu else torch.empty(0))
+        ctx.meta = (key, threshold, scale, relu)
         return out
 
     @staticmethod
     def backward(ctx, grad: torch.Tensor):  # type: ignore[override]
-        (mask,) = ctx.saved_tensors
+        (y,) = ctx.saved_tensors
+        key, threshold, scale, relu = ctx.meta
         g = grad.contiguous()
         out = torch.empty_like(g)
-        _bwd(g.view(-1).numpy(), mask.view(-1).numpy(), out.view(-1).numpy(), np.float32(ctx.scale))
+        yv = y.view(-1).numpy() if relu else g.view(-1).numpy()
+        _bwd(g.view(-1).numpy(), yv, out.view(-1).numpy(), key, threshold, np.float32(scale), relu)
         return out, None, None
 
 
 def _fusable(x: torch.Tensor) -> bool:
     return (_nb is not None and x.device.type == "cpu" and x.dtype == torch.float32 and x.numel() >= BLOCK
-            and not torch.jit.is_tracing() and not torch.jit.is_scripting())
+            and not torch.jit.is_tracing() and not torch.jit.is_scripting() and not _compiling())
+
+
+def _compiling() -> bool:
+    compiler = getattr(torch, "compiler", None)
+    return bool(compiler is not None and hasattr(compiler, "is_compiling") and compiler.is_compiling())
 
 
 def dropout(x: torch.Tensor, p: float, training: bool = True) -> torch.Tensor:

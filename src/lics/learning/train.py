@@ -276,7 +276,10 @@ def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
         log.info("--resume: no %s yet, starting from scratch", paths["last"])
 
     data_summary = ds.summary()
-    data_summary.update({"train_samples": len(tr), "val_samples": len(va), "split_by": config.split_by})
+    val_bags = sorted(set(ds.bag_index[val_idx].tolist())) if len(val_idx) else []
+    val_worlds = sorted({str(ds.bags[i].get("world")) for i in val_bags if ds.bags[i].get("world")})
+    data_summary.update({"train_samples": len(tr), "val_samples": len(va), "split_by": config.split_by,
+                         "val_worlds": val_worlds})
     n_params = count_parameters(model)
     summary: Dict[str, Any] = {"arch": mc.arch, "parameters": n_params, "device": str(device),
                                "threads": torch.get_num_threads(), "files": paths}

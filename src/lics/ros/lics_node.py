@@ -547,7 +547,7 @@ def main(argv: Optional[list] = None) -> int:  # pragma: no cover - the nodes/li
     import rospy
 
     from lics.ros.params import ParamError, load_config, rospy_getter
-    from lics.ros.rosutil import install_ros_logging
+    from lics.ros.rosutil import install_ros_logging, tune_for_latency
 
     rospy.init_node("lics_node", argv=argv)
     install_ros_logging()
@@ -562,6 +562,7 @@ def main(argv: Optional[list] = None) -> int:  # pragma: no cover - the nodes/li
         rospy.logfatal("lics_node: %s", exc)
         return 1
     LicsNode(cfg, policy)
+    tune_for_latency()
     rospy.spin()
     return 0
 

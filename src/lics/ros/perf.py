@@ -138,7 +138,10 @@ def probe(duration: float, rate: float = 20.0) -> Dict[str, Any]:  # pragma: no 
     from lics.ros.convert import odometry_msg, path_to_msg, scan_to_msg, transform_stamped
     from lics.types import BARN_SCAN, Action, Path, Pose2D, Scan
 
+    from lics.ros.rosutil import tune_for_latency
+
     rospy.init_node("lics_perf_probe", disable_signals=True)
+    tune_for_latency()  # the probe's own receive thread must not add the jitter it measures
     arrivals: List[float] = []
     lock = threading.Lock()
 

@@ -42,3 +42,20 @@ def install_ros_logging(level: int = logging.INFO, logger_name: str = "lics") ->
     logger.setLevel(level)
     logger.propagate = False
     return handler
+
+
+def tune_for_latency(switch_interval: float = 0.0005) -> None:
+    """Makes a rospy node's control path less jittery (call once, after start-up).
+
+    - The GIL switch interval drops from CPython's 5 ms to ``switch_interval``: rospy runs every subscription in
+      its own thread, so the scan callback otherwise waits up to 5 ms (and several times over) for the odometry
+      thread or rospy's own threads to hand over the interpreter.
+    - ``gc.freeze()`` moves everything built at start-up (torch / onnxruntime modules, the policy, message
+      classes) out of the collector's reach, so a full collection stays short while the node runs.
+    """
+    import gc
+    import sys
+
+    sys.setswitchinterval(float(switch_interval))
+    gc.collect()
+    gc.freeze()
