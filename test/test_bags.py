@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -283,3 +284,46 @@ def test_dataset_cache_split_by_world_and_npz_round_trip(tmp_path):
     assert np.array_equal(back.actions, ds.actions) and back.bags == ds.bags
     write_trial_bag(str(d / "world_0009_a00.bag"), _steps(5), _meta(world="world_9"))
     assert len(load_dataset(str(d))) == 85  # the cache key changed with the bag list
+
+
+def test_guide_plan_is_recorded_and_gives_the_local_goal_while_it_guides(tmp_path):
+    steps = _steps()
+    guide = Path(np.stack([np.linspace(0.0, -5.0, 51), np.full(51, 1.0)], 1))  # off to the side
+    steps = [dataclasses.replace(s, guide=guide if 10 <= k < 20 else None) for k, s in enumerate(steps)]
+    path = str(tmp_path / "g.bag")
+    write_trial_bag(path, steps, _meta())
+    s = read_bag(path)
+    for k in (5, 12, 19, 25):
+        plan = guide if 10 <= k < 20 else steps[k].plan
+        x = model_input(steps[k].scan.ranges, 0.1, 30.0, plan, steps[k].pose, InputSpec())
+        assert np.allclose(s.goals[k], x.goal, atol=1e-6), k
+    assert not np.allclose(s.goals[12], s.goals[25], atol=0.1)
+    off = read_bag(path, ReaderConfig(use_guide=False))  # the global plan only
+    x = model_input(steps[12].scan.ranges, 0.1, 30.0, steps[12].plan, steps[12].pose, InputSpec())
+    assert np.allclose(off.goals[12], x.goal, atol=1e-6)
+    # Debian's rosbag sees the guide as a nav_msgs/Path topic: one path when it starts, an empty one when it ends
+    with rosbag.Bag(path) as bag:
+        msgs = [m for _, m, _ in bag.read_messages(topics=["/lics/guide_plan"])]
+    assert [len(m.poses) for m in msgs] == [51, 0]
+
+
+def test_data_sets_concatenate_with_unique_bag_names_and_a_shared_world_split(tmp_path):
+    a = read_bags([_one_bag(tmp_path, "a.bag", "world_1"), _one_bag(tmp_path, "b.bag", "world_2")],
+                  root=str(tmp_path))
+    b = read_bags([_one_bag(tmp_path, "c.bag", "world_1")], root=str(tmp_path))
+    both = DemoDataset.concat([a, b], ["astar", "static"])
+    assert len(both) == len(a) + len(b)
+    assert [x["name"] for x in both.bags] == ["astar/a.bag", "astar/b.bag", "static/c.bag"]
+    assert np.array_equal(both.actions[len(a):], b.actions) and both.bag_index.max() == 2
+    tr, va = both.split(0.5, by="world", seed=0)
+    worlds = {both.bags[i]["world"] for i in set(both.bag_index[va].tolist())}
+    assert len(worlds) == 1 and not worlds & {both.bags[i]["world"] for i in set(both.bag_index[tr].tolist())}
+    other = DemoDataset(a.scans, a.goals, a.actions, a.velocities, a.bag_index, a.bags, InputSpec(beams=360))
+    with pytest.raises(ReaderError, match="input spec"):
+        DemoDataset.concat([a, other])
+
+
+def _one_bag(tmp_path, name, world):
+    path = str(tmp_path / name)
+    write_trial_bag(path, _steps(8), _meta(world=world))
+    return path

@@ -21,7 +21,7 @@ import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Dict, Iterable, List, Optional
+from typing import Any, Callable, Dict, Iterable, List, Optional
 
 import numpy as np
 
@@ -121,6 +121,7 @@ class StepRecord:
         plan: the global plan the policy saw.
         command: the policy's output (the imitation label).
         executed: what went to the motors (after execution noise and the safety filter).
+        guide: the plan the policy followed instead of ``plan`` this step (its escape memory's path), or None.
     """
 
     t: float
@@ -130,6 +131,7 @@ class StepRecord:
     plan: Path
     command: Action
     executed: Action
+    guide: Optional[Path] = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,6 +199,11 @@ def _safe_action(a: object, where: str) -> Action:
         return a
     log.warning("%s returned %r, not a finite Action: STOP for this step", where, a)
     return STOP
+
+
+def _guide(policy: Any) -> Optional[Path]:
+    pts = getattr(policy, "guide_plan", None)
+    return None if pts is None else Path(np.asarray(pts, dtype=np.float64).reshape(-1, 2))
 
 
 def run_trial(
@@ -304,6 +311,7 @@ def run_trial(
                     plan=plan if plan is not None else Path(np.zeros((0, 2))),
                     command=cmd,
                     executed=executed,
+                    guide=_guide(policy),
                 )
             )
         sim.step(executed, dt)

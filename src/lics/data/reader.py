@@ -30,6 +30,7 @@ from rosbags.rosbag1 import Reader
 from lics.data.features import FeatureError, InputSpec, model_input
 from lics.data.schema import (
     TOPIC_CMD,
+    TOPIC_GUIDE,
     TOPIC_JOY,
     TOPIC_LABEL,
     TOPIC_META,
@@ -57,13 +58,14 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-READER_VERSION = 1
+READER_VERSION = 2  # 2: /lics/guide_plan
 _TS = typestore()
 
 _EXPECTED_TYPES = {
     "scan": "sensor_msgs/msg/LaserScan",
     "odom": "nav_msgs/msg/Odometry",
     "plan": "nav_msgs/msg/Path",
+    "guide": "nav_msgs/msg/Path",
     "label": "geometry_msgs/msg/Twist",
     "joy": "sensor_msgs/msg/Joy",
     "meta": "std_msgs/msg/String",
@@ -87,6 +89,8 @@ class ReaderConfig:
         max_odom_age: a scan whose latest odometry is older than this is skipped (s).
         max_label_age: ... whose latest label is older than this is skipped (s).
         teleop: deadman layout used when the bag holds ``/joy``.
+        use_guide: while the bag's ``/lics/guide_plan`` holds a non-empty path (the expert's escape memory was
+            guiding), compute the local goal from it instead of the global plan.
     """
 
     spec: InputSpec = InputSpec()
@@ -98,6 +102,7 @@ class ReaderConfig:
     max_odom_age: float = 0.25
     max_label_age: float = 0.5
     teleop: TeleopConfig = TeleopConfig()
+    use_guide: bool = True
 
     def check(self) -> ReaderConfig:
         self.spec.check()
@@ -227,6 +232,8 @@ def _read_bag(path: str, config: ReaderConfig) -> BagSamples:
             want["joy"] = TOPIC_JOY
         if TOPIC_META in topics:
             want["meta"] = TOPIC_META
+        if TOPIC_GUIDE in topics and config.use_guide:
+            want["guide"] = TOPIC_GUIDE
         for name, topic in want.items():
             if topics[topic] != _EXPECTED_TYPES[name]:
                 raise ReaderError("%s: topic %s has type %s, expected %s"
@@ -237,7 +244,7 @@ def _read_bag(path: str, config: ReaderConfig) -> BagSamples:
         for conn, ns, raw in reader.messages(connections=conns):
             name = by_topic[conn.topic]
             t = ns * 1e-9
-            if name == "plan":
+            if name in ("plan", "guide"):
                 data[name].append((t, deserialize_path(raw)))
             else:
                 data[name].append((t, _TS.deserialize_ros1(raw, conn.msgtype)))
@@ -265,6 +272,9 @@ def _align(path: str, config: ReaderConfig, data: Dict[str, List[Tuple[float, An
     i_odom, i_plan = _latest(odom_t, scan_t), _latest(plan_t, scan_t)
     i_label = _latest(label_t, scan_t + config.label_delay)
     i_joy = _latest(joy_t, scan_t) if joy_t.size else None
+    guide_t = np.array([t for t, _ in data.get("guide", [])])
+    i_guide = _latest(guide_t, scan_t) if guide_t.size else None
+    guides: Dict[int, Path] = {}
     skipped: Counter = Counter()
     out_scan, out_goal, out_act, out_vel, out_t = [], [], [], [], []
     plans: Dict[int, Path] = {}
@@ -293,8 +303,16 @@ def _align(path: str, config: ReaderConfig, data: Dict[str, List[Tuple[float, An
             pts, frame = data["plan"][ip][1]
             plans[ip] = Path(pts, frame_id=frame)
             frames.add((frame, odom.header.frame_id))
+        plan = plans[ip]
+        if i_guide is not None and int(i_guide[k]) >= 0:  # the expert's escape path, while it guided
+            ig = int(i_guide[k])
+            if ig not in guides:
+                gpts, gframe = data["guide"][ig][1]
+                guides[ig] = Path(gpts, frame_id=gframe)
+            if len(guides[ig]):
+                plan = guides[ig]
         try:
-            x = model_input(msg.ranges, msg.range_min, msg.range_max, plans[ip], pose, config.spec)
+            x = model_input(msg.ranges, msg.range_min, msg.range_max, plan, pose, config.spec)
         except FeatureError:
             skipped["empty_scan"] += 1
             continue

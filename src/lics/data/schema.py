@@ -17,6 +17,7 @@ __all__ = [
     "BagMeta",
     "SchemaError",
     "TOPIC_CMD",
+    "TOPIC_GUIDE",
     "TOPIC_JOY",
     "TOPIC_LABEL",
     "TOPIC_META",
@@ -40,6 +41,9 @@ TOPIC_LABEL = "/lics/expert_cmd"  # the expert's optimal action: the training la
 TOPIC_CMD = "/cmd_vel"  # what was executed (label + noise, or the joystick's command)
 TOPIC_JOY = "/joy"
 TOPIC_META = "/lics/metadata"  # one std_msgs/String holding BagMeta as JSON
+# The plan the expert actually followed while its escape memory guided (lics.experts.escape); an empty Path
+# means "the global plan again". Optional: the reader computes the local goal from it while it is non-empty.
+TOPIC_GUIDE = "/lics/guide_plan"
 
 TOPIC_TYPES: Dict[str, str] = {
     TOPIC_SCAN: "sensor_msgs/msg/LaserScan",
@@ -49,6 +53,7 @@ TOPIC_TYPES: Dict[str, str] = {
     TOPIC_CMD: "geometry_msgs/msg/Twist",
     TOPIC_JOY: "sensor_msgs/msg/Joy",
     TOPIC_META: "std_msgs/msg/String",
+    TOPIC_GUIDE: "nav_msgs/msg/Path",
 }
 ALL_TOPICS: Tuple[str, ...] = tuple(TOPIC_TYPES)
 

@@ -20,6 +20,7 @@ from lics.data.schema import (
     FRAME_LASER,
     FRAME_ODOM,
     TOPIC_CMD,
+    TOPIC_GUIDE,
     TOPIC_JOY,
     TOPIC_LABEL,
     TOPIC_META,
@@ -256,7 +257,8 @@ def write_trial_bag(path: str, steps: Iterable[Any], meta: BagMeta, compression:
     """Writes one trial's :class:`lics.barn.StepRecord` sequence as a demonstration bag; returns the step count.
 
     Per step ``t``: ``/front/scan``, ``/odometry/filtered``, ``/lics/expert_cmd`` (``record.command``, the label),
-    ``/cmd_vel`` (``record.executed``); the plan whenever it changed. The metadata message is stamped at the first
+    ``/cmd_vel`` (``record.executed``); the plan whenever it changed; ``/lics/guide_plan`` whenever the expert's
+    guide (``record.guide``) changed, an empty path when it ends. The metadata message is stamped at the first
     step.
     """
     steps = list(steps)
@@ -265,6 +267,7 @@ def write_trial_bag(path: str, steps: Iterable[Any], meta: BagMeta, compression:
     with BagWriter(path, compression=compression) as bag:
         bag.metadata(float(steps[0].t), meta)
         last_plan: Any = None
+        last_guide: Any = None
         for rec in steps:
             t = float(rec.t)
             bag.scan(t, rec.scan)
@@ -276,6 +279,13 @@ def write_trial_bag(path: str, steps: Iterable[Any], meta: BagMeta, compression:
                 bag.plan(t, plan, topic=plan_topic)
             if plan is not None:
                 last_plan = plan
+            guide = getattr(rec, "guide", None)
+            if guide is not None and (last_guide is None
+                                      or not np.array_equal(np.asarray(guide.points), np.asarray(last_guide.points))):
+                bag.plan(t, guide, topic=TOPIC_GUIDE)
+            elif guide is None and last_guide is not None:
+                bag.plan(t, Path(np.zeros((0, 2))), topic=TOPIC_GUIDE)
+            last_guide = guide
             bag.twist(TOPIC_LABEL, t, rec.command)
             bag.twist(TOPIC_CMD, t, rec.executed)
     return len(steps)

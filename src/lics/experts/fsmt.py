@@ -50,6 +50,7 @@ try:
 except ImportError:  # pragma: no cover
     numba = None
 
+from lics.experts.escape import EscapeConfig, EscapeMemory
 from lics.experts.plan_input import plan_points
 from lics.experts.tubes import TubeSet, TubeSetConfig, build_tubes
 from lics.geometry import local_goal, resample_ranges
@@ -193,6 +194,15 @@ class FsmtConfig:
     @property
     def backup_speed(self) -> float:
         return self.backup_speed_ratio * self.max_speed
+
+    def escape_config(self) -> EscapeConfig:
+        """The settings of the shared :class:`~lics.experts.escape.EscapeMemory`."""
+        return EscapeConfig(
+            escape_time=self.escape_time, progress_window=self.progress_window, progress_min=self.progress_min,
+            memory_every=max(1, self.memory_every), memory_range=self.memory_range,
+            memory_inflation=self.memory_inflation, inscribed_radius=0.5 * self.tubes.robot_width + 0.03,
+            replan_period=self.escape_replan_period,
+        )
 
     def check(self) -> FsmtConfig:
         """Raises :class:`FsmtError` on inconsistent values; returns ``self``."""
@@ -357,12 +367,8 @@ class FsmtPlanner:
         self._tabu_points: List[Tuple[float, np.ndarray]] = []
         n = int(math.ceil(2.0 * self.config.visit_extent / self.config.visit_cell))
         self._visits = np.zeros((n, n), dtype=np.float64)
-        self._memory: Optional[Any] = None
-        self._last_stuck = -math.inf
-        self._escape_t = -math.inf
-        self._steps = 0
-        self._best_dist = math.inf
-        self._best_t = 0.0
+        self._escape = EscapeMemory(self.config.escape_config())
+        self.guide_plan: Optional[np.ndarray] = None
         self.debug = {}
 
     # ------------------------------------------------------------------ inputs
@@ -429,11 +435,8 @@ class FsmtPlanner:
         levels, ext = ts.evaluate(rb)
         guided = False
         if cfg.escape_memory:
-            self._remember_scan(obs.scan, pose, pts)
-            self._watch_progress(pose, pts, now)
-            if now - self._last_stuck <= cfg.escape_time:
-                pts = self._escape_path(pose, now)
-                guided = True
+            pts, guided = self._escape.guide(obs.scan, pose, pts, now)
+        self.guide_plan = pts if guided else None
 
         local = pose.to_local(pts)
         d2 = local[:, 0] ** 2 + local[:, 1] ** 2
@@ -473,49 +476,6 @@ class FsmtPlanner:
             best = self._rank(drivable, levels, ext, gx, gy, plan_heading, None if guided else pose)
             return self._drive(best, levels, ext, frac, dt)
         return self._recover(levels, rot_free, rb, pose, gx, gy, dt, now)
-
-    # ------------------------------------------------------------------ memory escape
-    def _remember_scan(self, scan: Scan, pose: Any, pts: np.ndarray) -> None:
-        from lics.planning.astar import make_astar
-
-        goal = pts[-1]
-        if self._memory is None:
-            rng = self.config.memory_range
-            self._memory = make_astar(
-                replan_period=self.config.escape_replan_period,
-                mark_range=rng,
-                clear_range=rng,
-                inflation_radius=self.config.memory_inflation,
-                inscribed_radius=min(self.config.memory_inflation, 0.5 * self.config.tubes.robot_width + 0.03),
-            )
-            self._memory.reset(pose, goal)
-        elif np.hypot(*(self._memory.goal - goal)) > 0.5:
-            self._memory.goal = np.asarray(goal, dtype=np.float64).copy()
-        self._steps += 1
-        if self._steps % max(1, self.config.memory_every) == 0:
-            cm = self._memory.costmap
-            cm.follow(cm.wanted_center(np.array([pose.x, pose.y]), self._memory.goal))
-            cm.update(scan, pose)
-
-    def _watch_progress(self, pose: Any, pts: np.ndarray, now: float) -> None:
-        """Counts as stuck when the distance to the plan's end has not shrunk by progress_min lately."""
-        cfg = self.config
-        dist = math.hypot(pose.x - pts[-1, 0], pose.y - pts[-1, 1])
-        if dist < self._best_dist - cfg.progress_min or not math.isfinite(self._best_dist):
-            self._best_dist, self._best_t = dist, now
-        elif now - self._best_t > cfg.progress_window:
-            if now - self._last_stuck > cfg.escape_time:
-                self._escape_t = -math.inf
-            self._last_stuck = now
-            self._best_dist, self._best_t = dist, now
-
-    def _escape_path(self, pose: Any, now: float) -> np.ndarray:
-        """The memory A* path (odom points) from the robot toward the plan's end, replanned when due."""
-        mem = self._memory
-        if now - self._escape_t >= self.config.escape_replan_period:
-            mem.replan(pose, now)
-            self._escape_t = now
-        return np.asarray(mem.path.points, dtype=np.float64)
 
     # ------------------------------------------------------------------ tabu memory
     def _tabu(self, tubes: np.ndarray, pose: Any, now: float) -> np.ndarray:
@@ -716,8 +676,7 @@ class FsmtPlanner:
                 self.debug.update(mode="brake")
                 return self._command(v, v * self._kappa, dt)
             self._remember_stuck(pose, now)
-            self._last_stuck = now
-            self._escape_t = -math.inf  # replan the memory path now
+            self._escape.stuck(now)  # guide with a fresh memory path from now on
             self._rot_dir = 0.0
         if self._backing_up(levels, rot_free, pose, gx, gy, now):
             return self._backup(self._backup_tube, dt)

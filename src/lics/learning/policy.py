@@ -19,7 +19,7 @@ import numpy as np
 from lics.data.features import FeatureError, InputSpec, model_input
 from lics.learning.checkpoint import Checkpoint, CheckpointError, load_checkpoint
 from lics.learning.export import ExportError, make_runner
-from lics.types import STOP, Action, Observation
+from lics.types import STOP, Action, Observation, Path
 
 __all__ = ["DEFAULT_MODEL", "LicsPolicy", "LicsPolicyError", "make_lics", "resolve_model_path"]
 
@@ -47,12 +47,16 @@ class LicsPolicy:
         lookahead: L in metres; ``None`` uses the checkpoint's (2 m in simulation, 1 m on the real Jackal).
         action_mode: ``clip`` de-normalises with the checkpoint's scales and clips to the trial limits;
             ``scale`` de-normalises with the trial limits (a slower trial then scales the whole action).
+        escape: run the expert's escape memory (:class:`lics.experts.escape.EscapeMemory`, FSMT's settings):
+            when the robot makes no progress toward the plan's end for its progress window, the local goal comes
+            from an A* path on a costmap of the scans seen so far for a while, exactly as the FSMT expert did
+            while it was recorded (the bags carry that guide). ``False``: the purely reactive network.
     """
 
     name = "lics"
 
     def __init__(self, checkpoint: Checkpoint, runner: Any, max_v: float, max_w: float,
-                 lookahead: Optional[float] = None, action_mode: str = "clip") -> None:
+                 lookahead: Optional[float] = None, action_mode: str = "clip", escape: bool = True) -> None:
         if action_mode not in ACTION_MODES:
             raise LicsPolicyError("action_mode=%r must be one of %s" % (action_mode, ", ".join(ACTION_MODES)))
         self.checkpoint = checkpoint
@@ -68,9 +72,33 @@ class LicsPolicy:
         self.backend = getattr(runner, "name", "?")
         self.errors = 0
         self._warned = set()
+        self.escape: Optional[Any] = None
+        if escape:
+            from lics.experts.escape import EscapeMemory
+            from lics.experts.fsmt import FsmtConfig
+
+            self.escape = EscapeMemory(FsmtConfig().escape_config())
+        self.guide_plan: Optional[np.ndarray] = None
 
     def reset(self) -> None:
-        pass
+        self.guide_plan = None
+        if self.escape is not None:
+            self.escape.reset()
+
+    def _plan(self, obs: Observation) -> Any:
+        """The plan to take the local goal from: the given one, or the escape memory's path while it guides."""
+        self.guide_plan = None
+        plan = obs.plan
+        if self.escape is None or plan is None or len(plan) == 0 or not math.isfinite(float(obs.stamp)):
+            return plan
+        pts = np.asarray(plan.points, dtype=np.float64).reshape(-1, 2)
+        if not np.all(np.isfinite(pts)):
+            return plan
+        guide, guided = self.escape.guide(obs.scan, obs.pose, pts, float(obs.stamp))
+        if not guided:
+            return plan
+        self.guide_plan = guide
+        return Path(guide, frame_id=plan.frame_id)
 
     def _warn(self, key: str, msg: str, *args: Any) -> None:
         self.errors += 1
@@ -81,7 +109,8 @@ class LicsPolicy:
     def act(self, obs: Observation) -> Action:
         try:
             scan = obs.scan
-            x = model_input(scan.ranges, scan.spec.range_min, scan.spec.range_max, obs.plan, obs.pose, self.spec)
+            plan = self._plan(obs)
+            x = model_input(scan.ranges, scan.spec.range_min, scan.spec.range_max, plan, obs.pose, self.spec)
         except (FeatureError, ValueError, TypeError, AttributeError) as exc:
             self._warn("input", "LiCS: cannot build the model input (%s); stopping", exc)
             return STOP
@@ -164,7 +193,7 @@ def _sidecar_onnx(path: str, digest: str) -> Optional[bytes]:
 
 def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: str = "auto",
               lookahead: Optional[float] = None, action_mode: str = "clip", arch: Optional[str] = None,
-              **options: Any) -> LicsPolicy:
+              escape: Any = True, **options: Any) -> LicsPolicy:
     """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
 
     Args:
@@ -175,6 +204,7 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         lookahead: override of the checkpoint's L, m.
         action_mode: ``clip`` or ``scale`` (see :class:`LicsPolicy`).
         arch: when given, the checkpoint must be of this architecture.
+        escape: the escape memory (see :class:`LicsPolicy`); ``false`` for the purely reactive network.
 
     Raises:
         CheckpointError: the checkpoint is missing, corrupt, tampered or of another architecture.
@@ -183,4 +213,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
     if options:
         raise LicsPolicyError("unknown options for the lics policy: %s" % ", ".join(sorted(options)))
     ckpt, runner = _load_cached(resolve_model_path(str(model)), backend, arch)
-    return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode)
+    if isinstance(escape, str):
+        if escape.lower() not in ("true", "false", "1", "0", "on", "off"):
+            raise LicsPolicyError("escape=%r: use true or false" % escape)
+        escape = escape.lower() in ("true", "1", "on")
+    return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode, escape=bool(escape))

@@ -136,9 +136,8 @@ def probe(duration: float, rate: float = 20.0) -> Dict[str, Any]:  # pragma: no 
     from sensor_msgs.msg import LaserScan
 
     from lics.ros.convert import odometry_msg, path_to_msg, scan_to_msg, transform_stamped
-    from lics.types import BARN_SCAN, Action, Path, Pose2D, Scan
-
     from lics.ros.rosutil import tune_for_latency
+    from lics.types import BARN_SCAN, Action, Path, Pose2D, Scan
 
     rospy.init_node("lics_perf_probe", disable_signals=True)
     tune_for_latency()  # the probe's own receive thread must not add the jitter it measures

@@ -1,0 +1,71 @@
+"""The shared escape memory (FSMT and LiCS): progress watchdog, stuck events, the A* guide on remembered scans."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lics.experts.escape import EscapeConfig, EscapeMemory
+from lics.experts.fsmt import FsmtConfig
+from lics.learning.policy import LicsPolicyError, make_lics
+from lics.types import Observation, Path, Pose2D, Scan
+
+PLAN = np.stack([np.zeros(51), np.linspace(0.0, 10.0, 51)], 1)  # straight ahead along +y (odom)
+
+
+def _wall_scan():
+    """A wall 1.5 m ahead of a robot facing +y, open to both sides."""
+    ang = np.linspace(-math.pi, math.pi, 720, endpoint=False)
+    r = np.full(720, np.inf)
+    ahead = np.abs(ang) < 0.5
+    r[ahead] = 1.5 / np.cos(ang[ahead])
+    return Scan(r)
+
+
+def test_no_progress_for_the_window_makes_the_memory_guide_then_it_lets_go():
+    mem = EscapeMemory(EscapeConfig(progress_window=2.0, escape_time=3.0, memory_every=1))
+    pose = Pose2D(0.0, 0.0, math.pi / 2)
+    scan = _wall_scan()
+    guided = []
+    for k in range(140):  # 7 s at 20 Hz, standing still in front of the wall
+        pts, g = mem.guide(scan, pose, PLAN, 0.05 * k)
+        guided.append(g)
+    first = guided.index(True)
+    assert 2.0 <= 0.05 * first <= 2.2  # the watchdog fired after the progress window
+    pts, g = mem.guide(scan, pose, PLAN, 0.05 * first)
+    assert g and pts.shape[1] == 2 and not np.array_equal(pts, PLAN)
+    # the memory path goes around the remembered wall: it leaves the straight line
+    assert np.abs(pts[:, 0]).max() > 0.3
+    mem.reset()  # a new trial: no memory of the stuck event
+    pts, g = mem.guide(scan, pose, PLAN, 0.0)
+    assert not g and pts is PLAN
+
+
+def test_progress_keeps_the_given_plan_and_a_stuck_event_guides_at_once():
+    mem = EscapeMemory(EscapeConfig(progress_window=1.0))
+    for k in range(100):  # driving 1 m/s along the plan: progress all the time
+        pts, g = mem.guide(Scan(np.full(720, np.inf)), Pose2D(0.0, 0.05 * k, math.pi / 2), PLAN, 0.05 * k)
+        assert not g and pts is PLAN
+    mem.stuck(5.0)
+    assert mem.guiding(5.0) and mem.guiding(5.0 + mem.config.escape_time) and not mem.guiding(16.0)
+    with pytest.raises(ValueError, match="escape_time"):
+        EscapeConfig(escape_time=0.0).check()
+
+
+def test_fsmt_and_lics_share_the_settings_and_lics_can_turn_it_off():
+    assert FsmtConfig().escape_config() == EscapeMemory(FsmtConfig().escape_config()).config
+    on = make_lics(2.0, 3.14)
+    off = make_lics(2.0, 3.14, escape="false")
+    assert on.escape is not None and on.escape.config == FsmtConfig().escape_config()
+    assert off.escape is None
+    with pytest.raises(LicsPolicyError, match="escape"):
+        make_lics(2.0, 3.14, escape="maybe")
+    # standing still in front of a wall, LiCS with the memory starts following a guide; without it, never
+    scan = _wall_scan()
+    for p in (on, off):
+        p.reset()
+        for k in range(200):
+            p.act(Observation(scan=scan, pose=Pose2D(0.0, 0.0, math.pi / 2), plan=Path(PLAN), stamp=0.05 * k))
+    assert on.guide_plan is not None and off.guide_plan is None
