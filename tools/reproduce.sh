@@ -11,13 +11,17 @@
 # Steps (STEPS=record,dataset,train,export,bench selects; default all, in this order):
 #   record   FSMT demonstrations with execution noise σ = 0.25 (the paper's) and σ = 0 (the ablation) on the
 #            `train` split of the BARN worlds (the 250 that are not test50), TRIALS_PER_WORLD successful
-#            collision-free trials per world, A* plan, 2 m/s, 3.14 rad/s, L = 2 m (lics record's defaults):
-#              lics record --expert fsmt --noise 0.25 --worlds $BARN_DIR --split train --trials 2 \
+#            collision-free trials per world, 2 m/s, 3.14 rad/s, L = 2 m, once with the A* plan (lics record's
+#            defaults) and once with the static straight plan (Table I's setting; the bags carry the escape
+#            memory's guide on /lics/guide_plan):
+#              lics record --expert fsmt --noise 0.25 --worlds $BARN_DIR --split train --trials 4 \
 #                  --workers $WORKERS --out data/demos/sigma0.25/barn
+#              lics record ... --planner static --out data/demos/static_sigma0.25/barn
 #            With GEN_WORLDS=N, also N generated worlds of the same distribution (indices 1000…, seed 100000,
 #            disjoint from test50 and from the fast bench's worlds) recorded the same way into …/gen.
 #            Re-running continues an interrupted recording (existing bags are kept).
-#   dataset  each demonstration folder → one .npz (the JSON summary — samples, bags, worlds — into $LOGS).
+#   dataset  each demonstration folder → one .npz (the JSON summary — samples, bags, worlds — into $LOGS);
+#            every model trains on the A* and the static-plan data of its σ together.
 #   train    lics train, validation = VAL_FRAC of the training worlds (never test50), best checkpoint kept:
 #              models/lics.pt         transformer, σ = 0.25   (the shipped model)
 #              models/lics_mlp.pt     mlp,         σ = 0.25   (ablation: architecture)
@@ -32,10 +36,10 @@
 # Environment:
 #   BARN_DIR=DIR          BARN worlds (world_files/, path_files/) (default ../shared/barn)
 #   WORKERS=N             processes for recording / benchmarking (default: all cores)
-#   EPOCHS=N              training epochs (default 30)
+#   EPOCHS=N              training epochs (default 8, the shipped model's)
 #   TRAIN_ARGS="..."      extra lics train flags for every model (e.g. "--batch 512 --lr 5e-4 --device cuda")
 #   VAL_FRAC=F            fraction of the training worlds held out for validation (default 0.1)
-#   TRIALS_PER_WORLD=N    successful demonstrations per world (default 2)
+#   TRIALS_PER_WORLD=N    successful demonstrations per world and plan (default 4)
 #   GEN_WORLDS=N          add N generated training worlds (default 0: BARN train split only)
 #   ARCHS="mlp rnn lstm"  ablation architectures (default all three)
 #   DATA=DIR              demonstrations root (default data)
@@ -49,10 +53,10 @@ command -v lics >/dev/null || { echo "reproduce.sh: 'lics' is not on PATH (sourc
 
 BARN_DIR=${BARN_DIR:-../shared/barn}
 WORKERS=${WORKERS:-$(nproc 2>/dev/null || echo 1)}
-EPOCHS=${EPOCHS:-30}
+EPOCHS=${EPOCHS:-8}
 TRAIN_ARGS=${TRAIN_ARGS:-}
 VAL_FRAC=${VAL_FRAC:-0.1}
-TRIALS_PER_WORLD=${TRIALS_PER_WORLD:-2}
+TRIALS_PER_WORLD=${TRIALS_PER_WORLD:-4}
 GEN_WORLDS=${GEN_WORLDS:-0}
 ARCHS=${ARCHS:-mlp rnn lstm}
 DATA=${DATA:-data}
@@ -84,6 +88,9 @@ if step record; then
   for s in "${SIGMAS[@]}"; do
     run "record_sigma${s}_barn" lics record --expert fsmt --noise "$s" --worlds "$BARN_DIR" --split train \
       --trials "$TRIALS_PER_WORLD" --workers "$WORKERS" --out "$DATA/demos/sigma$s/barn" --no-progress
+    run "record_static_sigma${s}_barn" lics record --expert fsmt --noise "$s" --worlds "$BARN_DIR" --split train \
+      --planner static --trials "$TRIALS_PER_WORLD" --workers "$WORKERS" --out "$DATA/demos/static_sigma$s/barn" \
+      --no-progress
     if [ "$GEN_WORLDS" -gt 0 ]; then
       run "record_sigma${s}_gen" lics record --expert fsmt --noise "$s" --worlds "$DATA/gen_worlds" --split all \
         --trials "$TRIALS_PER_WORLD" --workers "$WORKERS" --out "$DATA/demos/sigma$s/gen" --no-progress
@@ -95,24 +102,27 @@ if step dataset; then
   for s in "${SIGMAS[@]}"; do
     run "dataset_sigma$s" lics dataset --data "$DATA/demos/sigma$s" --out "$DATA/demos_sigma$s.npz" \
       --workers "$WORKERS" --no-progress
+    run "dataset_static_sigma$s" lics dataset --data "$DATA/demos/static_sigma$s" \
+      --out "$DATA/demos_static_sigma$s.npz" --workers "$WORKERS" --no-progress
   done
 fi
 
-# train NAME ARCH DATA: one model into models/NAME.pt
+# train NAME ARCH SIGMA: one model into models/NAME.pt, on the A* and the static-plan data of that σ
 train() {
-  local name=$1 arch=$2 data=$3 extra=()
+  local name=$1 arch=$2 s=$3 extra=()
   if [ "$RESUME" = 1 ] && [ -f "$MODELS/$name.last.pt" ]; then extra=(--resume); fi
   # shellcheck disable=SC2086  # TRAIN_ARGS is a list of flags
-  run "train_$name" lics train --data "$data" --arch "$arch" --epochs "$EPOCHS" --val-frac "$VAL_FRAC" \
+  run "train_$name" lics train --data "$DATA/demos_static_sigma$s.npz" --data "$DATA/demos_sigma$s.npz" \
+    --arch "$arch" --epochs "$EPOCHS" --val-frac "$VAL_FRAC" \
     --seed 0 --out "$MODELS/$name.pt" --no-progress "${extra[@]}" $TRAIN_ARGS
 }
 
 if step train; then
-  train lics transformer "$DATA/demos_sigma0.25.npz"
+  train lics transformer 0.25
   for a in $ARCHS; do
-    train "lics_$a" "$a" "$DATA/demos_sigma0.25.npz"
+    train "lics_$a" "$a" 0.25
   done
-  train lics_sigma0 transformer "$DATA/demos_sigma0.npz"
+  train lics_sigma0 transformer 0
 fi
 
 if step export; then
