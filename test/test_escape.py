@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -69,3 +70,23 @@ def test_fsmt_and_lics_share_the_settings_and_lics_can_turn_it_off():
         for k in range(200):
             p.act(Observation(scan=scan, pose=Pose2D(0.0, 0.0, math.pi / 2), plan=Path(PLAN), stamp=0.05 * k))
     assert on.guide_plan is not None and off.guide_plan is None
+
+
+def test_background_search_guides_with_the_path_the_caller_would_have_found():
+    scan = _wall_scan()
+    pose = Pose2D(0.0, 0.0, math.pi / 2)
+    cfg = EscapeConfig(progress_window=1.0, memory_every=1)
+    sync, bg = EscapeMemory(cfg), EscapeMemory(cfg, background=True)
+    for k in range(30):
+        sync.guide(scan, pose, PLAN, 0.05 * k)
+        bg.guide(scan, pose, PLAN, 0.05 * k)
+    want, g = sync.guide(scan, pose, PLAN, 1.5)
+    assert g
+    got, g = bg.guide(scan, pose, PLAN, 1.5)  # the search runs in the worker: the given plan meanwhile
+    for _ in range(200):
+        if g:
+            break
+        time.sleep(0.01)
+        got, g = bg.guide(scan, pose, PLAN, 1.5)
+    assert g and np.allclose(got, want)
+    bg.reset()  # waits for any search in flight

@@ -115,5 +115,14 @@ def test_train_and_dataset_cli(demo_dir, tmp_path, capsys):
     assert main(["train", "--data", npz, "--epochs", "1", "--batch", "128", "--out", out, "--threads", "1",
                  "--no-progress", "--model-opt", "d_model=16", "--model-opt", "ffn=32"]) == 0
     assert load_checkpoint(out).config.d_model == 16
+    # two data sets at once (e.g. A*-plan and static-plan demonstrations): twice the samples, worlds held out
+    # of both, and the checkpoint names its validation worlds (for closed-loop validation on them)
+    two = str(tmp_path / "two.pt")
+    assert main(["train", "--data", npz, "--data", demo_dir, "--epochs", "1", "--batch", "128", "--out", two,
+                 "--threads", "1", "--no-progress", "--model-opt", "d_model=16", "--model-opt", "ffn=32"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    data = load_checkpoint(two).meta["data"]
+    assert summary["data"]["samples"] == 2 * info["samples"] and data["bags"] == 8
+    assert data["val_worlds"] and all(w.startswith("world_") for w in data["val_worlds"])
     assert main(["train", "--data", str(tmp_path / "nothing"), "--out", out, "--no-progress"]) == 2
     assert "no such directory" in capsys.readouterr().err

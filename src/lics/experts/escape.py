@@ -23,7 +23,7 @@ import numpy as np
 
 from lics.types import Scan
 
-__all__ = ["EscapeConfig", "EscapeMemory"]
+__all__ = ["EscapeConfig", "EscapeMemory", "StallConfig", "StallRecovery"]
 
 
 @dataclass(frozen=True)
@@ -64,14 +64,29 @@ class EscapeConfig:
 
 
 class EscapeMemory:
-    """Progress watchdog + memory costmap + A* escape path (see the module docstring)."""
+    """Progress watchdog + memory costmap + A* escape path (see the module docstring).
 
-    def __init__(self, config: Optional[EscapeConfig] = None) -> None:
+    Args:
+        config: the settings.
+        background: replan the memory path in a worker thread (the numba A* kernel releases the GIL) and guide
+            with the latest finished path meanwhile, so a control loop never waits for a search (a search on
+            a cluttered memory map can take tens of ms); the ROS node uses this. ``False`` (simulation,
+            benchmarks): replan in the caller, deterministic.
+    """
+
+    def __init__(self, config: Optional[EscapeConfig] = None, background: bool = False) -> None:
         self.config = (config or EscapeConfig()).check()
+        self.background = bool(background)
+        self._pool: Optional[Any] = None
+        self._future: Optional[Any] = None
         self.reset()
 
     def reset(self) -> None:
         """Forgets the map and the watchdog (start of a trial)."""
+        if self._future is not None:
+            self._future.result()  # never drop a search that still reads the old map
+        self._future = None
+        self._last_path: Optional[np.ndarray] = None
         self._astar: Optional[Any] = None
         self.last_stuck = -math.inf
         self._replanned = -math.inf
@@ -118,7 +133,7 @@ class EscapeMemory:
         elif np.hypot(*(self._astar.goal - goal)) > 0.5:
             self._astar.goal = np.asarray(goal, dtype=np.float64).copy()
         self._steps += 1
-        if self._steps % cfg.memory_every == 0:
+        if self._steps % cfg.memory_every == 0 and self._future is None:  # not while a search reads the map
             cm = self._astar.costmap
             cm.follow(cm.wanted_center(np.array([pose.x, pose.y]), self._astar.goal))
             cm.update(scan, pose)
@@ -134,9 +149,95 @@ class EscapeMemory:
             self.last_stuck = now
             self._best_dist, self._best_t = dist, now
 
-    def _path(self, pose: Any, now: float) -> np.ndarray:
+    def _path(self, pose: Any, now: float) -> Optional[np.ndarray]:
+        if self.background:
+            return self._path_background(pose, now)
         if now - self._replanned >= self.config.replan_period:
             self._astar.replan(pose, now)
             self._replanned = now
         path = self._astar.path
         return np.asarray(path.points, dtype=np.float64) if path is not None and len(path) else None
+
+    def _path_background(self, pose: Any, now: float) -> Optional[np.ndarray]:
+        if self._future is not None and self._future.done():
+            self._future.result()  # re-raises a failed search here, in the caller
+            self._future = None
+            path = self._astar.path
+            self._last_path = np.asarray(path.points, dtype=np.float64) if path is not None and len(path) else None
+        if self._future is None and now - self._replanned >= self.config.replan_period:
+            if self._pool is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lics-escape")
+            self._future = self._pool.submit(self._astar.replan, pose, now)
+            self._replanned = now
+        return self._last_path
+
+
+@dataclass(frozen=True)
+class StallConfig:
+    """When a learned policy stalls in front of an obstacle, and how it gets out.
+
+    Attributes:
+        stall_time: the command and the measured speed both below ``stall_speed`` (and the turn rate below
+            ``stall_turn``) this long counts as a stall, s.
+        stall_speed: m/s.  stall_turn: rad/s.
+        recover_time: how long one recovery lasts, s.
+        rotate_speed: in-place rotation rate of a recovery, rad/s.
+        backup_speed: backing-up speed when the rotation circle is not free, m/s.
+        rotation_radius: the footprint's rotation circle in base_link (Jackal: half diagonal + margin), m.
+    """
+
+    stall_time: float = 1.0  # s
+    stall_speed: float = 0.05  # m/s
+    stall_turn: float = 0.3  # rad/s
+    recover_time: float = 1.2  # s
+    rotate_speed: float = 1.2  # rad/s
+    backup_speed: float = 0.2  # m/s
+    rotation_radius: float = 0.36  # m
+
+
+class StallRecovery:
+    """FSMT's recovery for a policy that has none: a network whose labels average "turn left" and "turn right"
+    in front of an obstacle can command (0, 0) for ever. After ``stall_time`` of standing still it rotates in
+    place toward the more open side for ``recover_time`` (backs up instead when an obstacle is inside the
+    rotation circle), then hands back to the policy."""
+
+    def __init__(self, config: Optional[StallConfig] = None) -> None:
+        self.config = config or StallConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self._still_since: Optional[float] = None
+        self._until = -math.inf
+        self._cmd = (0.0, 0.0)
+        self.recoveries = 0
+
+    def filter(self, v: float, w: float, scan: Scan, measured_v: float, now: float) -> Tuple[float, float, bool]:
+        """``(v, w)`` the policy wants -> ``(v, w, recovering)`` to execute."""
+        cfg = self.config
+        if now < self._until:
+            return self._cmd[0], self._cmd[1], True
+        still = abs(v) < cfg.stall_speed and abs(w) < cfg.stall_turn and abs(measured_v) < cfg.stall_speed
+        if not still:
+            self._still_since = None
+            return v, w, False
+        if self._still_since is None:
+            self._still_since = now
+        if now - self._still_since < cfg.stall_time:
+            return v, w, False
+        pts = scan.points_base(max_range=3.0)  # (n, 2) returns in base_link
+        d = np.hypot(pts[:, 0], pts[:, 1]) if len(pts) else np.zeros(0)
+        if d.size and float(d.min()) < cfg.rotation_radius:
+            self._cmd = (-cfg.backup_speed, 0.0)
+        else:
+            left = pts[pts[:, 1] > 0]
+            right = pts[pts[:, 1] < 0]
+            # the side whose nearest returns are farther away; no return at all on a side = open
+            def clearance(p: np.ndarray) -> float:
+                return float(np.sort(np.hypot(p[:, 0], p[:, 1]))[: max(1, len(p) // 10)].mean()) if len(p) else 9.0
+            self._cmd = (0.0, cfg.rotate_speed if clearance(left) >= clearance(right) else -cfg.rotate_speed)
+        self._until = now + cfg.recover_time
+        self._still_since = None
+        self.recoveries += 1
+        return self._cmd[0], self._cmd[1], True

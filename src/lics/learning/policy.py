@@ -51,12 +51,17 @@ class LicsPolicy:
             when the robot makes no progress toward the plan's end for its progress window, the local goal comes
             from an A* path on a costmap of the scans seen so far for a while, exactly as the FSMT expert did
             while it was recorded (the bags carry that guide). ``False``: the purely reactive network.
+        recovery: :class:`lics.experts.escape.StallRecovery`: after 1 s of standing still, rotate in place
+            toward the more open side (or back up) for 1.2 s, then hand back to the network.
+        background_replan: the escape memory searches in a worker thread (``lics_node`` sets it: the control
+            step never waits for an A* search); off in simulation, where it must be deterministic.
     """
 
     name = "lics"
 
     def __init__(self, checkpoint: Checkpoint, runner: Any, max_v: float, max_w: float,
-                 lookahead: Optional[float] = None, action_mode: str = "clip", escape: bool = True) -> None:
+                 lookahead: Optional[float] = None, action_mode: str = "clip", escape: bool = True,
+                 recovery: bool = True, background_replan: bool = False) -> None:
         if action_mode not in ACTION_MODES:
             raise LicsPolicyError("action_mode=%r must be one of %s" % (action_mode, ", ".join(ACTION_MODES)))
         self.checkpoint = checkpoint
@@ -77,13 +82,22 @@ class LicsPolicy:
             from lics.experts.escape import EscapeMemory
             from lics.experts.fsmt import FsmtConfig
 
-            self.escape = EscapeMemory(FsmtConfig().escape_config())
+            self.escape = EscapeMemory(FsmtConfig().escape_config(), background=background_replan)
         self.guide_plan: Optional[np.ndarray] = None
+        self.recovery: Optional[Any] = None
+        if recovery:
+            from lics.experts.escape import StallRecovery
+
+            self.recovery = StallRecovery()
+        self.recovering = False
 
     def reset(self) -> None:
         self.guide_plan = None
+        self.recovering = False
         if self.escape is not None:
             self.escape.reset()
+        if self.recovery is not None:
+            self.recovery.reset()
 
     def _plan(self, obs: Observation) -> Any:
         """The plan to take the local goal from: the given one, or the escape memory's path while it guides."""
@@ -129,6 +143,11 @@ class LicsPolicy:
             return STOP
         v = min(self.max_v, max(-self.max_v, vn * self._scale[0]))
         w = min(self.max_w, max(-self.max_w, wn * self._scale[1]))
+        if self.recovery is not None and math.isfinite(float(obs.stamp)):
+            measured = float(obs.velocity.v) if obs.velocity is not None else 0.0
+            v, w, self.recovering = self.recovery.filter(v, w, obs.scan, measured, float(obs.stamp))
+            v = min(self.max_v, max(-self.max_v, v))
+            w = min(self.max_w, max(-self.max_w, w))
         return Action(v, w)
 
     def act_batch(self, scans: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -193,7 +212,8 @@ def _sidecar_onnx(path: str, digest: str) -> Optional[bytes]:
 
 def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: str = "auto",
               lookahead: Optional[float] = None, action_mode: str = "clip", arch: Optional[str] = None,
-              escape: Any = True, **options: Any) -> LicsPolicy:
+              escape: Any = True, recovery: Any = True, background_replan: Any = False,
+              **options: Any) -> LicsPolicy:
     """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
 
     Args:
@@ -205,6 +225,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         action_mode: ``clip`` or ``scale`` (see :class:`LicsPolicy`).
         arch: when given, the checkpoint must be of this architecture.
         escape: the escape memory (see :class:`LicsPolicy`); ``false`` for the purely reactive network.
+        recovery: the stall recovery (see :class:`LicsPolicy`); ``false`` turns it off.
+        background_replan: escape searches in a worker thread (see :class:`LicsPolicy`).
 
     Raises:
         CheckpointError: the checkpoint is missing, corrupt, tampered or of another architecture.
@@ -213,8 +235,12 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
     if options:
         raise LicsPolicyError("unknown options for the lics policy: %s" % ", ".join(sorted(options)))
     ckpt, runner = _load_cached(resolve_model_path(str(model)), backend, arch)
-    if isinstance(escape, str):
-        if escape.lower() not in ("true", "false", "1", "0", "on", "off"):
-            raise LicsPolicyError("escape=%r: use true or false" % escape)
-        escape = escape.lower() in ("true", "1", "on")
-    return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode, escape=bool(escape))
+    flags = {"escape": escape, "recovery": recovery, "background_replan": background_replan}
+    for name, value in flags.items():
+        if isinstance(value, str):
+            if value.lower() not in ("true", "false", "1", "0", "on", "off"):
+                raise LicsPolicyError("%s=%r: use true or false" % (name, value))
+            flags[name] = value.lower() in ("true", "1", "on")
+    return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode,
+                      escape=bool(flags["escape"]), recovery=bool(flags["recovery"]),
+                      background_replan=bool(flags["background_replan"]))

@@ -152,6 +152,7 @@ def build_policy(cfg: NodeConfig) -> Policy:
         if not os.path.isfile(model):
             raise LicsNodeError("model file %s does not exist (set ~model to a LiCS checkpoint)" % model)
         options.setdefault("model", model)
+        options.setdefault("background_replan", True)  # the scan → cmd path never waits for an escape search
     if cfg.policy in LOOKAHEAD_POLICIES:
         options.setdefault("lookahead", cfg.lookahead)
     try:

@@ -193,6 +193,7 @@ def probe(duration: float, rate: float = 20.0) -> Dict[str, Any]:  # pragma: no 
     with lock:
         got = sorted(arrivals)
     lat: List[float] = []
+    lat_all: List[Optional[float]] = []
     missed = 0
     t_first = sent[0] + warmup
     arr = np.asarray(got)
@@ -203,8 +204,14 @@ def probe(duration: float, rate: float = 20.0) -> Dict[str, Any]:  # pragma: no 
         k = int(np.searchsorted(arr, t))
         if k < arr.size and arr[k] < t_stop:
             lat.append(1000.0 * (arr[k] - t))
+            lat_all.append(lat[-1])
         else:
             missed += 1
+            lat_all.append(None)
+    dump = os.environ.get("LICS_PERF_DUMP")
+    if dump:  # every period's latency (ms; missed periods as null), for finding where a tail comes from
+        with open(dump, "w") as f:
+            json.dump({"sent": [t - sent[0] for t in sent], "latency_ms": lat_all}, f)
     return {
         "ros_latency_ms_p50": round(_percentile(lat, 50), 3),
         "ros_latency_ms_p99": round(_percentile(lat, 99), 3),
