@@ -90,3 +90,40 @@ def test_background_search_guides_with_the_path_the_caller_would_have_found():
         got, g = bg.guide(scan, pose, PLAN, 1.5)
     assert g and np.allclose(got, want)
     bg.reset()  # waits for any search in flight
+
+
+class _Frozen:
+    """An inference back-end that always answers (0, 0): a network stalled in front of an obstacle."""
+
+    name = "frozen"
+
+    def run(self, scans, goals):
+        return np.zeros((scans.shape[0], 2), np.float32)
+
+
+def test_stall_recovery_turns_toward_the_open_side_then_hands_back():
+    from lics.learning.checkpoint import load_checkpoint
+    from lics.learning.policy import LicsPolicy
+    from lics.types import Action
+
+    policy = LicsPolicy(load_checkpoint("models/lics.pt"), _Frozen(), 2.0, 3.14, escape=False)
+    ang = np.linspace(-2.35619, 2.35619, 720)
+    r = np.full(720, np.inf)
+    r[ang < 0.4] = 0.8  # obstacles ahead and to the right; the left is open
+    obs = [Observation(scan=Scan(r), pose=Pose2D(0.0, 0.0, math.pi / 2), velocity=Action(0.0, 0.0), plan=Path(PLAN),
+                       stamp=0.05 * k) for k in range(80)]
+    out = [policy.act(o) for o in obs]
+    first = next(k for k, a in enumerate(out) if a.w != 0.0)
+    assert 0.95 <= 0.05 * first <= 1.1  # after 1 s standing still
+    assert out[first].w > 0 and out[first].v == 0.0  # in place, toward the open (left) side
+    cfg = policy.recovery.config
+    n_turn = int(round(cfg.recover_time / 0.05))
+    assert all(a.w > 0 for a in out[first:first + n_turn])  # one recovery lasts recover_time ...
+    assert out[first + n_turn] == Action(0.0, 0.0)  # ... then the network has the robot again
+    assert policy.recovery.recoveries == 2  # still stalled (the robot never moved here): a second one
+    r[:] = 0.3  # something inside the rotation circle: back up instead of turning
+    policy.reset()
+    out = [policy.act(o) for o in obs]
+    assert any(a.v < 0 and a.w == 0.0 for a in out)
+    off = LicsPolicy(load_checkpoint("models/lics.pt"), _Frozen(), 2.0, 3.14, escape=False, recovery=False)
+    assert all(off.act(o) == Action(0.0, 0.0) for o in obs)

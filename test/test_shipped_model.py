@@ -39,10 +39,9 @@ def test_shipped_model_reaches_the_goal_in_an_open_world():
     assert result.success, result.out_line()
 
 
-@pytest.mark.parametrize("seed", [11])
-def test_shipped_model_completes_a_trial_in_a_generated_world(seed):
+@pytest.mark.parametrize("seed,planner", [(11, "astar"), (12, "static")])
+def test_shipped_model_crosses_a_generated_world(seed, planner):
     policy = make_policy("lics", max_v=1.4, max_w=3.14, model=str(MODEL))
-    result = run_trial(generate_world(seed), policy, make_planner("astar"), TrialConfig(max_v=1.4, seed=seed))
-    assert result.success or result.collided or result.timeout
-    assert len(result.out_line().split()) == 6
-    assert result.steps > 10
+    result = run_trial(generate_world(seed), policy, make_planner(planner), TrialConfig(max_v=1.4, seed=seed))
+    assert result.success and not result.collided, result.out_line()
+    assert result.nav_metric > 0.4 and result.steps > 10

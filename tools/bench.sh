@@ -138,6 +138,16 @@ if [ "$HAVE_LICS" = 1 ]; then
   RESULTS+=("$OUT/safety")
 fi
 
+if [ "$FULL" = 1 ] && [ "$HAVE_LICS" = 1 ]; then
+  # the run-time additions: the network without the stall recovery, and without the escape memory as well
+  run_bench "$OUT/lics_norecovery" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" \
+    --policy-opt lics:recovery=false --planner static --speeds "$SPEEDS"
+  run_bench "$OUT/lics_reactive" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" \
+    --policy-opt lics:recovery=false --policy-opt lics:escape=false --planner static --speeds "$SPEEDS"
+  RESULTS+=("$OUT/lics_norecovery" "$OUT/lics_reactive")
+  LABELS+=(--label "$OUT/lics_norecovery=lics_norecovery" --label "$OUT/lics_reactive=lics_reactive")
+fi
+
 if [ "$FULL" = 1 ]; then
   ABLATIONS=${ABLATIONS:-lics_mlp=models/lics_mlp.pt,lics_rnn=models/lics_rnn.pt,lics_lstm=models/lics_lstm.pt,lics_sigma0=models/lics_sigma0.pt}
   IFS=',' read -r -a ABL <<< "$ABLATIONS"

@@ -156,13 +156,14 @@ class FsmtConfig:
     visit_cell: float = 0.25  # m
     visit_extent: float = 20.0  # m
     escape_memory: bool = True
-    escape_time: float = 10.0  # s
-    progress_window: float = 6.0  # s
-    progress_min: float = 0.5  # m
-    memory_every: int = 4
-    memory_range: float = 5.0  # m
-    memory_inflation: float = 0.35  # m
-    escape_replan_period: float = 0.5  # s
+    # the shared escape memory's settings (defaults: lics.experts.escape.EscapeConfig)
+    escape_time: float = EscapeConfig.escape_time
+    progress_window: float = EscapeConfig.progress_window
+    progress_min: float = EscapeConfig.progress_min
+    memory_every: int = EscapeConfig.memory_every
+    memory_range: float = EscapeConfig.memory_range
+    memory_inflation: float = EscapeConfig.memory_inflation
+    escape_replan_period: float = EscapeConfig.replan_period
     control_period: float = 0.05  # s
     tubes: TubeSetConfig = TubeSetConfig()
 
