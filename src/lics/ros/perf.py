@@ -2,15 +2,18 @@
 
 :func:`measure` starts ``lics.launch`` (lics_node + the safety nodelet; no planner: the probe publishes the
 plan) on a private ROS master, then runs a probe node in a child process that publishes the BARN inputs — the
-static laser tf, odometry at 50 Hz, a straight plan, and 720-beam scans at 20 Hz — and times, for every scan,
+static laser tf, odometry at 50 Hz (a pose that advances along the plan at 0.5 m/s; ``LICS_PERF_STUCK=1``: a
+robot that does not move, so the escape memory searches all the time), a straight 40 m plan, and 720-beam
+scans at 20 Hz — and times, for every scan,
 the first ``/cmd_vel`` that follows it (both ends in the probe's clock, so the number includes every hop:
 serialisation, lics_node's policy step, the nodelet's check and the two transports). The full run lasts 60 s;
 ``quick`` 8 s.
 
 Needs the built catkin workspace (``make setup``: ``build/ws``, or ``$LICS_WS``). Keys: ``ros_latency_ms_p50``,
 ``ros_latency_ms_p99``, ``ros_latency_ms_max``, ``ros_latency_samples``, ``ros_latency_missed`` (scans with no
-command before the next scan), ``ros_latency_policy``, ``ros_latency_duration_s`` — or ``ros_latency_error``
-saying why it could not run.
+command before the next scan), ``ros_latency_policy``, ``ros_latency_duration_s``, ``ros_latency_scenario`` —
+``host_*`` (:func:`host_jitter`: how late a bare 1 ms sleep wakes up on this host, measured first) — or
+``ros_latency_error`` saying why it could not run. ``LICS_PERF_DUMP=FILE`` writes every period's latency.
 
 ``python -m lics.ros.perf [--quick]`` prints the JSON.
 """
@@ -82,7 +85,29 @@ def measure(quick: bool = False, policy: Optional[str] = None, duration: Optiona
         return {"ros_latency_error": str(exc), "ros_latency_policy": name}
 
 
+def host_jitter(seconds: float = 10.0) -> Dict[str, Any]:
+    """The floor under any latency here: how late a bare ``time.sleep(1 ms)`` wakes up on this host.
+
+    On the 2-core development VM an otherwise idle Python process oversleeps by more than 20 ms about once a
+    second (up to ~70 ms): the hypervisor's scheduling, not ROS. A chain of three processes (probe, lics_node,
+    nodelet) meets such stalls in a few per cent of its periods, which bounds the p99 this host can show.
+    """
+    import numpy as np
+
+    over: List[float] = []
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end:
+        t0 = time.perf_counter()
+        time.sleep(0.001)
+        over.append((time.perf_counter() - t0) * 1000.0 - 1.0)
+    o = np.asarray(over)
+    return {"host_wakeup_late_ms_p99": round(float(np.percentile(o, 99)), 3),
+            "host_wakeup_late_ms_max": round(float(o.max()), 3),
+            "host_stalls_over_10ms_per_min": round(float((o > 10.0).sum()) * 60.0 / seconds, 1)}
+
+
 def _measure(duration: float, policy: str, model: str, nice: int) -> Dict[str, Any]:
+    jitter = host_jitter(min(10.0, max(2.0, duration / 6.0)))
     workspace = os.environ.get("LICS_WS") or os.path.join(ROOT, "build", "ws")
     port = _free_port()
     with tempfile.TemporaryDirectory(prefix="lics_perf_") as tmp:
@@ -114,6 +139,7 @@ def _measure(duration: float, policy: str, model: str, nice: int) -> Dict[str, A
     result["ros_latency_policy"] = policy
     result["ros_latency_nice"] = nice
     result["ros_latency_loadavg_1min"] = round(os.getloadavg()[0], 2)
+    result.update(jitter)
     return result
 
 
@@ -160,13 +186,20 @@ def probe(duration: float, rate: float = 20.0) -> Dict[str, Any]:  # pragma: no 
         if time.monotonic() > deadline:
             raise PerfError("lics_node did not subscribe within 60 s")
         time.sleep(0.05)
-    plan = Path(np.stack([np.zeros(101), np.linspace(0.0, 10.0, 101)], axis=1))
+    plan = Path(np.stack([np.zeros(401), np.linspace(0.0, 40.0, 401)], axis=1))
     plan_pub.publish(path_to_msg(plan, rospy.get_time()))
     stop = threading.Event()
+    stuck = os.environ.get("LICS_PERF_STUCK", "") == "1"
+
+    t_odom0 = time.monotonic()
 
     def odom_loop() -> None:
+        # the pose advances along the plan at the reported 0.5 m/s, as a driving robot's would (a robot that
+        # reports speed but never moves is "stuck": LICS_PERF_STUCK=1 measures that case, where lics_node's
+        # escape memory searches in the background all the time)
         while not stop.is_set():
-            odom_pub.publish(odometry_msg(Pose2D(0.0, 0.0, 1.5708), Action(0.5, 0.0), rospy.get_time()))
+            y = 0.0 if stuck else 0.5 * (time.monotonic() - t_odom0)
+            odom_pub.publish(odometry_msg(Pose2D(0.0, y, 1.5708), Action(0.5, 0.0), rospy.get_time()))
             time.sleep(0.02)
 
     threading.Thread(target=odom_loop, daemon=True).start()
@@ -220,6 +253,7 @@ def probe(duration: float, rate: float = 20.0) -> Dict[str, Any]:  # pragma: no 
         "ros_latency_missed": missed,
         "ros_latency_rate_hz": rate,
         "ros_latency_duration_s": duration,
+        "ros_latency_scenario": "stuck" if stuck else "driving",
     }
 
 
