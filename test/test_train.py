@@ -115,6 +115,7 @@ def test_train_and_dataset_cli(demo_dir, tmp_path, capsys):
     assert main(["train", "--data", npz, "--epochs", "1", "--batch", "128", "--out", out, "--threads", "1",
                  "--no-progress", "--model-opt", "d_model=16", "--model-opt", "ffn=32"]) == 0
     assert load_checkpoint(out).config.d_model == 16
+    capsys.readouterr()
     # two data sets at once (e.g. A*-plan and static-plan demonstrations): twice the samples, worlds held out
     # of both, and the checkpoint names its validation worlds (for closed-loop validation on them)
     two = str(tmp_path / "two.pt")
