@@ -11,19 +11,7 @@ from lics.planning.astar import AStarError, PlanResult, make_astar, plan_on_grid
 from lics.planning.base import make_planner
 from lics.planning.costmap import Costmap, CostmapConfig, CostmapError
 from lics.types import BARN_SCAN, Path, Pose2D, Scan
-
-
-def scan_of_circles(circles, radius: float, pose: Pose2D, spec=BARN_SCAN) -> Scan:
-    """Ray-casts circles (odom centres ``(n, 2)``) from the laser of a robot at ``pose``; no return = inf."""
-    laser = pose.compose(spec.mount)
-    ang = spec.angles() + laser.yaw
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    c = np.asarray(circles, dtype=np.float64).reshape(-1, 2) - [laser.x, laser.y]
-    b = d @ c.T
-    disc = b * b - (np.sum(c * c, axis=1) - radius**2)
-    t = b - np.sqrt(np.maximum(disc, 0.0))
-    t = np.where((disc >= 0) & (t > 0), t, np.inf)
-    return Scan(t.min(axis=1) if c.shape[0] else np.full(spec.beams, np.inf), spec)
+from scan_helpers import scan_of_circles
 
 
 def octile(dx: int, dy: int) -> float:
