@@ -155,6 +155,10 @@ class EscapeMemory:
         if now - self._replanned >= self.config.replan_period:
             self._astar.replan(pose, now)
             self._replanned = now
+        return self._found()
+
+    def _found(self) -> Optional[np.ndarray]:
+        """The memory planner's latest path as ``(n, 2)`` points, or None when it has none."""
         path = self._astar.path
         return np.asarray(path.points, dtype=np.float64) if path is not None and len(path) else None
 
@@ -162,8 +166,7 @@ class EscapeMemory:
         if self._future is not None and self._future.done():
             self._future.result()  # re-raises a failed search here, in the caller
             self._future = None
-            path = self._astar.path
-            self._last_path = np.asarray(path.points, dtype=np.float64) if path is not None and len(path) else None
+            self._last_path = self._found()
         if self._future is None and now - self._replanned >= self.config.replan_period:
             if self._pool is None:
                 from concurrent.futures import ThreadPoolExecutor
@@ -227,17 +230,19 @@ class StallRecovery:
         if now - self._still_since < cfg.stall_time:
             return v, w, False
         pts = scan.points_base(max_range=3.0)  # (n, 2) returns in base_link
-        d = np.hypot(pts[:, 0], pts[:, 1]) if len(pts) else np.zeros(0)
+        d = np.hypot(pts[:, 0], pts[:, 1])
         if d.size and float(d.min()) < cfg.rotation_radius:
             self._cmd = (-cfg.backup_speed, 0.0)
         else:
-            left = pts[pts[:, 1] > 0]
-            right = pts[pts[:, 1] < 0]
-            # the side whose nearest returns are farther away; no return at all on a side = open
-            def clearance(p: np.ndarray) -> float:
-                return float(np.sort(np.hypot(p[:, 0], p[:, 1]))[: max(1, len(p) // 10)].mean()) if len(p) else 9.0
-            self._cmd = (0.0, cfg.rotate_speed if clearance(left) >= clearance(right) else -cfg.rotate_speed)
+            # turn toward the side whose nearest returns (closest tenth) are farther away; no return = open
+            left, right = _clearance(d[pts[:, 1] > 0]), _clearance(d[pts[:, 1] < 0])
+            self._cmd = (0.0, cfg.rotate_speed if left >= right else -cfg.rotate_speed)
         self._until = now + cfg.recover_time
         self._still_since = None
         self.recoveries += 1
         return self._cmd[0], self._cmd[1], True
+
+
+def _clearance(d: np.ndarray) -> float:
+    """Mean of the closest tenth of the distances ``d`` (m); 9 m when there are none."""
+    return float(np.sort(d)[: max(1, len(d) // 10)].mean()) if len(d) else 9.0

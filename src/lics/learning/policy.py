@@ -141,14 +141,16 @@ class LicsPolicy:
         if not (math.isfinite(vn) and math.isfinite(wn)):
             self._warn("nan", "LiCS: network output is not finite (%r, %r); stopping", vn, wn)
             return STOP
-        v = min(self.max_v, max(-self.max_v, vn * self._scale[0]))
-        w = min(self.max_w, max(-self.max_w, wn * self._scale[1]))
+        action = self._clip(vn * self._scale[0], wn * self._scale[1])
         if self.recovery is not None and math.isfinite(float(obs.stamp)):
             measured = float(obs.velocity.v) if obs.velocity is not None else 0.0
-            v, w, self.recovering = self.recovery.filter(v, w, obs.scan, measured, float(obs.stamp))
-            v = min(self.max_v, max(-self.max_v, v))
-            w = min(self.max_w, max(-self.max_w, w))
-        return Action(v, w)
+            v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, measured, float(obs.stamp))
+            action = self._clip(v, w)
+        return action
+
+    def _clip(self, v: float, w: float) -> Action:
+        """``(v, w)`` clipped to the trial's limits."""
+        return Action(min(self.max_v, max(-self.max_v, v)), min(self.max_w, max(-self.max_w, w)))
 
     def act_batch(self, scans: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Raw network on prepared inputs ``scans`` (B, H), ``goals`` (B, 2) -> SI actions (B, 2), unclipped."""
