@@ -127,3 +127,25 @@ def test_stall_recovery_turns_toward_the_open_side_then_hands_back():
     assert any(a.v < 0 and a.w == 0.0 for a in out)
     off = LicsPolicy(load_checkpoint("models/lics.pt"), _Frozen(), 2.0, 3.14, escape=False, recovery=False)
     assert all(off.act(o) == Action(0.0, 0.0) for o in obs)
+
+
+def test_a_command_the_robot_does_not_execute_counts_as_a_stall_too():
+    """A safety layer downstream holds the robot in front of a gap the network keeps driving at: the policy
+    commands full speed, odometry says the robot stands still. Judged on what the robot does, that is a stall."""
+    from lics.experts.escape import StallConfig, StallRecovery
+    from lics.types import Action
+
+    rec = StallRecovery(StallConfig())
+    ang = np.linspace(-2.35619, 2.35619, 720)
+    r = np.full(720, np.inf)
+    r[ang > -0.4] = 0.8  # obstacles ahead and to the left; the right is open
+    scan = Scan(r)
+    out = [rec.filter(1.5, 0.0, scan, 0.0, 0.05 * k, 0.0) for k in range(30)]
+    first = next(k for k, (_, _, recovering) in enumerate(out) if recovering)
+    assert 0.95 <= 0.05 * first <= 1.1
+    assert out[first][0] == 0.0 and out[first][1] < 0  # in place, toward the open (right) side
+    # a robot that moves (or turns in place) as commanded is never a stall, however long it runs
+    rec.reset()
+    assert not any(rec.filter(1.5, 0.0, scan, 1.4, 0.05 * k, 0.0)[2] for k in range(100))
+    assert not any(rec.filter(0.0, 1.0, scan, 0.0, 0.05 * k, 1.0)[2] for k in range(100))
+    assert Action(*rec.filter(1.5, 0.2, scan, 1.4, 99.0, 0.2)[:2]) == Action(1.5, 0.2)

@@ -182,8 +182,8 @@ class StallConfig:
     """When a learned policy stalls in front of an obstacle, and how it gets out.
 
     Attributes:
-        stall_time: the command and the measured speed both below ``stall_speed`` (and the turn rate below
-            ``stall_turn``) this long counts as a stall, s.
+        stall_time: the measured speed below ``stall_speed`` and the measured turn rate below ``stall_turn``
+            this long counts as a stall (whether the policy commands nothing or its command is held back), s.
         stall_speed: m/s.  stall_turn: rad/s.
         recover_time: how long one recovery lasts, s.
         rotate_speed: in-place rotation rate of a recovery, rad/s.
@@ -204,7 +204,11 @@ class StallRecovery:
     """FSMT's recovery for a policy that has none: a network whose labels average "turn left" and "turn right"
     in front of an obstacle can command (0, 0) for ever. After ``stall_time`` of standing still it rotates in
     place toward the more open side for ``recover_time`` (backs up instead when an obstacle is inside the
-    rotation circle), then hands back to the policy."""
+    rotation circle), then hands back to the policy.
+
+    A stall is judged on what the robot does, not only on what the policy says: a command that is not executed
+    (a safety layer downstream holds the robot in front of a gap the network keeps driving at) leaves the
+    measured speed and turn rate at zero for ``stall_time`` too, and gets the same recovery."""
 
     def __init__(self, config: Optional[StallConfig] = None) -> None:
         self.config = config or StallConfig()
@@ -216,12 +220,15 @@ class StallRecovery:
         self._cmd = (0.0, 0.0)
         self.recoveries = 0
 
-    def filter(self, v: float, w: float, scan: Scan, measured_v: float, now: float) -> Tuple[float, float, bool]:
-        """``(v, w)`` the policy wants -> ``(v, w, recovering)`` to execute."""
+    def filter(self, v: float, w: float, scan: Scan, measured_v: float, now: float,
+               measured_w: float = 0.0) -> Tuple[float, float, bool]:
+        """``(v, w)`` the policy wants, the measured ``measured_v`` / ``measured_w`` (odometry) ->
+        ``(v, w, recovering)`` to execute."""
         cfg = self.config
         if now < self._until:
             return self._cmd[0], self._cmd[1], True
-        still = abs(v) < cfg.stall_speed and abs(w) < cfg.stall_turn and abs(measured_v) < cfg.stall_speed
+        # standing still: the robot does not move (whatever was commanded) and does not turn
+        still = abs(measured_v) < cfg.stall_speed and abs(measured_w) < cfg.stall_turn
         if not still:
             self._still_since = None
             return v, w, False

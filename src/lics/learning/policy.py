@@ -143,8 +143,8 @@ class LicsPolicy:
             return STOP
         action = self._clip(vn * self._scale[0], wn * self._scale[1])
         if self.recovery is not None and math.isfinite(float(obs.stamp)):
-            measured = float(obs.velocity.v) if obs.velocity is not None else 0.0
-            v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, measured, float(obs.stamp))
+            mv, mw = (float(obs.velocity.v), float(obs.velocity.w)) if obs.velocity is not None else (0.0, 0.0)
+            v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, mv, float(obs.stamp), mw)
             action = self._clip(v, w)
         return action
 
