@@ -7,7 +7,8 @@
 // published on ~verdict for monitoring and tests.
 //
 // Parameters (private namespace; defaults in lics::SafetyConfig / NodeletParams): length, width, margin,
-// horizon, stop_ttc, rotate_min_w, backup_speed, backup_clearance, max_range (see lics.safety.SafetyConfig);
+// horizon, stop_ttc, rotate_min_w, backup_speed, backup_clearance, steer_range, steer_step, max_range (see
+// lics.safety.SafetyConfig);
 // base_frame, scan_timeout, cmd_timeout, watchdog_rate.
 #include <geometry_msgs/Twist.h>
 #include <nodelet/nodelet.h>
@@ -75,6 +76,8 @@ class SafetyCheckNodelet : public nodelet::Nodelet {
     pnh.param("rotate_min_w", cfg_.rotate_min_w, cfg_.rotate_min_w);
     pnh.param("backup_speed", cfg_.backup_speed, cfg_.backup_speed);
     pnh.param("backup_clearance", cfg_.backup_clearance, cfg_.backup_clearance);
+    pnh.param("steer_range", cfg_.steer_range, cfg_.steer_range);
+    pnh.param("steer_step", cfg_.steer_step, cfg_.steer_step);
     pnh.param("max_range", cfg_.max_range, cfg_.max_range);
     pnh.param("base_frame", params_.base_frame, params_.base_frame);
     pnh.param("scan_timeout", params_.scan_timeout, params_.scan_timeout);

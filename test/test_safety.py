@@ -118,7 +118,7 @@ def test_point_inside_margin_blocks_approach_but_not_escape():
 
 
 def test_decision_ladder():
-    check = SafetyCheck(CFG)
+    check = SafetyCheck(replace(CFG, steer_range=0.0))  # one point ahead: every turn rate within 1 rad/s escapes it
     free = np.array([[3.0, 0.0]])
     assert check.check(free, 1.0, 0.0).verdict == Verdict.PASS
     near = np.array([[A + 0.3, 0.0]])  # ttc 0.3 s at 1 m/s: scaled by 0.6
@@ -131,6 +131,21 @@ def test_decision_ladder():
     assert check.check(blocked, 0.0, 0.0).verdict == Verdict.PASS  # standing still is always safe
     d = check.check(free, float("nan"), 0.0)
     assert d.verdict == Verdict.STOP and (d.v, d.w) == (0.0, 0.0)
+
+
+def test_steering_picks_the_nearest_free_arc_at_the_same_speed():
+    check = SafetyCheck(CFG)
+    left = np.array([[0.6, 0.2]])  # ahead, a little left of the centre line: straight on hits it in 0.316 s
+    d = check.check(left, 1.0, 0.0)
+    assert d.verdict == Verdict.STEER and d.v == 1.0 and d.w == pytest.approx(-0.4)  # turn right, away from it
+    assert d.ttc == pytest.approx(0.316)
+    assert time_to_collision(left, 1.0, d.w, CFG) >= CFG.horizon
+    assert time_to_collision(left, 1.0, -0.3, CFG) < CFG.horizon  # ... and no nearer turn rate is free
+    off = SafetyCheck(replace(CFG, steer_range=0.0)).check(left, 1.0, 0.0)
+    assert off.verdict == Verdict.SCALED  # steering off: the old ladder
+    assert check.check(left, 0.0, 0.5).verdict == Verdict.PASS  # turning in place is never steered
+    wall = np.array([[0.45, y] for y in np.linspace(-1.0, 1.0, 41)])  # nothing within 1 rad/s is free: scale
+    assert check.check(wall, 1.0, 0.0).verdict == Verdict.SCALED
 
 
 def test_scaled_command_is_free_for_exactly_the_horizon():
@@ -245,7 +260,7 @@ def _reference_cases(seed: int = 2024) -> List[Dict[str, Any]]:
     """Random scenes (clusters of points around the robot) with the Python implementation's decisions."""
     rng = np.random.default_rng(seed)
     cases: List[Dict[str, Any]] = []
-    overrides = [{}, {"margin": 0.0}, {"backup_speed": 0.0}, {"horizon": 1.0, "stop_ttc": 0.3}]
+    overrides = [{}, {"margin": 0.0}, {"backup_speed": 0.0}, {"horizon": 1.0, "stop_ttc": 0.3}, {"steer_range": 0.0}]
     for i in range(48):
         n = int(rng.integers(1, 25))
         centre = rng.uniform([-0.6, -0.6], [1.0, 0.6])
@@ -261,6 +276,9 @@ def _reference_cases(seed: int = 2024) -> List[Dict[str, Any]]:
         near = [cfg.horizon, cfg.stop_ttc]
         if math.isfinite(d.ttc) and min(abs(d.ttc - t) for t in near) < 1e-6:
             continue
+        steer = [time_to_collision(pts, v, w + k * cfg.steer_step, cfg) for k in range(-10, 11)] if v else []
+        if any(math.isfinite(t) and abs(t - cfg.horizon) < 1e-6 for t in steer):
+            continue  # a candidate arc on the threshold: steering could pick another one in C++
         case: Dict[str, Any] = {"name": "reference_%02d" % i, "source": "reference", "v": v, "w": w}
         if override:
             case["config"] = override

@@ -175,6 +175,7 @@ void applyConfig(const Json& j, lics::SafetyConfig* cfg) {
       {"margin", &cfg->margin},         {"horizon", &cfg->horizon},
       {"stop_ttc", &cfg->stop_ttc},     {"rotate_min_w", &cfg->rotate_min_w},
       {"backup_speed", &cfg->backup_speed}, {"backup_clearance", &cfg->backup_clearance},
+      {"steer_range", &cfg->steer_range}, {"steer_step", &cfg->steer_step},
       {"max_range", &cfg->max_range},
   };
   size_t used = 0;
@@ -225,7 +226,7 @@ TEST(SharedVectors, CppMatchesPythonReference) {
     }
     ++verdicts[lics::verdictName(d.verdict)];
   }
-  EXPECT_EQ(verdicts.size(), 5u) << "every verdict appears in the vectors";
+  EXPECT_EQ(verdicts.size(), 6u) << "every verdict appears in the vectors";
 }
 
 TEST(CollisionTime, LinearClosedForm) {
@@ -272,6 +273,7 @@ TEST(CollisionTime, RadialMatchesSweptFootprint) {
 
 TEST(Decision, Ladder) {
   lics::SafetyConfig cfg;
+  cfg.steer_range = 0.0;  // one point ahead: every turn rate within 1 rad/s would escape it
   const double a = cfg.halfLength();
   lics::Points2 near(2, 1), blocked(2, 1);
   near << a + 0.3, 0.0;
@@ -291,6 +293,20 @@ TEST(Decision, Ladder) {
   EXPECT_EQ(lics::check(with_nan, 1.0, 0.0, cfg).verdict, lics::Verdict::kPass);
 }
 
+TEST(Decision, SteerPicksTheNearestFreeArc) {
+  lics::SafetyConfig cfg;
+  lics::Points2 left(2, 1);
+  left << 0.6, 0.2;  // ahead, a little left of the centre line: straight on hits it in 0.316 s
+  auto d = lics::check(left, 1.0, 0.0, cfg);
+  EXPECT_EQ(d.verdict, lics::Verdict::kSteer);
+  EXPECT_EQ(d.v, 1.0);
+  EXPECT_NEAR(d.w, -0.4, 1e-12);
+  EXPECT_GE(lics::timeToCollision(left, 1.0, d.w, cfg), cfg.horizon);
+  EXPECT_EQ(lics::check(left, 0.0, 0.5, cfg).verdict, lics::Verdict::kPass);
+  cfg.steer_range = 0.0;
+  EXPECT_EQ(lics::check(left, 1.0, 0.0, cfg).verdict, lics::Verdict::kScaled);
+}
+
 TEST(Config, CheckNamesTheBadValue) {
   lics::SafetyConfig cfg;
   EXPECT_EQ(cfg.check(), "");
@@ -299,6 +315,9 @@ TEST(Config, CheckNamesTheBadValue) {
   cfg = lics::SafetyConfig();
   cfg.width = -0.1;
   EXPECT_NE(cfg.check().find("width"), std::string::npos);
+  cfg = lics::SafetyConfig();
+  cfg.steer_step = 0.0;
+  EXPECT_NE(cfg.check().find("steer_step"), std::string::npos);
   cfg = lics::SafetyConfig();
   cfg.max_range = 0.2;
   EXPECT_NE(cfg.check().find("max_range"), std::string::npos);

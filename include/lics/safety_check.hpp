@@ -10,7 +10,9 @@
 // point circles the centre in the robot frame; its entry is the first crossing of a rectangle edge). The region
 // swept during the horizon Δt is the set of points with time to collision ≤ Δt.
 //
-// Decision: ttc ≥ Δt → pass; stop_ttc ≤ ttc < Δt → scale (v, ω) by ttc / Δt; blocked → rotate in place with
+// Decision: ttc ≥ Δt → pass; else steer: the nearest ω' = ω ± k·steer_step (k = 1 … steer_range / steer_step,
+// + before −) whose arc at the same v is free for Δt; else stop_ttc ≤ ttc < Δt → scale (v, ω) by ttc / Δt;
+// blocked → rotate in place with
 // the commanded ω if |ω| ≥ rotate_min_w and that rotation is free for Δt; else back up at backup_speed when
 // driving forward with the nearest point ahead closer than backup_clearance and backing up is free; else stop.
 #pragma once
@@ -40,6 +42,8 @@ struct SafetyConfig {
   double rotate_min_w = 0.1;        // recovery rotates in place only if |ω| is at least this, rad/s
   double backup_speed = 0.2;        // recovery backing-up speed, m/s (0 disables backing up)
   double backup_clearance = 0.05;   // back up only when the nearest point ahead is closer than this, m
+  double steer_range = 1.0;         // a blocked arc may become a free one this far in ω at the same v (0: off), rad/s
+  double steer_step = 0.1;          // ω spacing of the candidate arcs, rad/s
   double max_range = 5.0;           // returns farther than this are ignored, m
 
   double halfLength() const { return 0.5 * length + margin; }
@@ -63,6 +67,12 @@ struct SafetyConfig {
       return "safety backup_speed=" + std::to_string(backup_speed) + " must be a finite number >= 0";
     if (!non_negative(backup_clearance))
       return "safety backup_clearance=" + std::to_string(backup_clearance) + " must be a finite number >= 0";
+    if (!non_negative(steer_range))
+      return "safety steer_range=" + std::to_string(steer_range) + " must be a finite number >= 0";
+    if (!non_negative(steer_step))
+      return "safety steer_step=" + std::to_string(steer_step) + " must be a finite number >= 0";
+    if (steer_range > 0.0 && steer_step <= 0.0)
+      return "safety steer_step=" + std::to_string(steer_step) + " must be > 0 when steer_range > 0";
     if (stop_ttc > horizon)
       return "safety stop_ttc=" + std::to_string(stop_ttc) + " s must not exceed horizon=" + std::to_string(horizon) +
              " s";
@@ -72,9 +82,9 @@ struct SafetyConfig {
   }
 };
 
-enum class Verdict { kPass = 0, kScaled = 1, kRotate = 2, kBackUp = 3, kStop = 4 };
+enum class Verdict { kPass = 0, kScaled = 1, kRotate = 2, kBackUp = 3, kStop = 4, kSteer = 5 };
 
-/// Lower-case name as in the test vectors: pass, scaled, rotate, back_up, stop.
+/// Lower-case name as in the test vectors: pass, scaled, rotate, back_up, stop, steer.
 inline const char* verdictName(Verdict v) {
   switch (v) {
     case Verdict::kPass: return "pass";
@@ -82,6 +92,7 @@ inline const char* verdictName(Verdict v) {
     case Verdict::kRotate: return "rotate";
     case Verdict::kBackUp: return "back_up";
     case Verdict::kStop: return "stop";
+    case Verdict::kSteer: return "steer";
   }
   return "?";
 }
@@ -191,6 +202,22 @@ inline Points2 pointsInRange(const Points2& points, const SafetyConfig& cfg) {
   return out;
 }
 
+/// The turn rate nearest w (at most steer_range away, on the steer_step grid, + before −) whose arc at speed v
+/// is free for the horizon; false when there is none, when steering is off, or for v == 0.
+inline bool steer(const Points2& pts, double v, double w, const SafetyConfig& cfg, double* out) {
+  if (v == 0.0 || cfg.steer_range <= 0.0 || cfg.steer_step <= 0.0) return false;
+  const int n = static_cast<int>(std::floor(cfg.steer_range / cfg.steer_step + 1e-9));
+  for (int k = 1; k <= n; ++k) {
+    for (const double cand : {w + k * cfg.steer_step, w - k * cfg.steer_step}) {
+      if (timeToCollision(pts, v, cand, cfg) >= cfg.horizon) {
+        *out = cand;
+        return true;
+      }
+    }
+  }
+  return false;
+}
+
 /// Vets the command (v, w) against points in base_link (already filtered by pointsInRange).
 inline SafetyDecision decideFiltered(const Points2& pts, double v, double w, const SafetyConfig& cfg) {
   SafetyDecision d;
@@ -205,6 +232,8 @@ inline SafetyDecision decideFiltered(const Points2& pts, double v, double w, con
   d.ttc = timeToCollision(pts, v, w, cfg);
   if (d.ttc >= cfg.horizon) {
     d.v = v, d.w = w, d.verdict = Verdict::kPass;
+  } else if (steer(pts, v, w, cfg, &d.w)) {
+    d.v = v, d.verdict = Verdict::kSteer;
   } else if (d.ttc >= cfg.stop_ttc) {
     const double k = d.ttc / cfg.horizon;
     d.v = k * v, d.w = k * w, d.verdict = Verdict::kScaled;

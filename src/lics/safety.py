@@ -19,9 +19,12 @@ time to collision is ≤ Δt, so "unsafe" means ``ttc < Δt``.
 Decision, in order (:meth:`SafetyCheck.check`):
 
 1. ``ttc ≥ Δt``: **pass** the command unchanged.
-2. ``stop_ttc ≤ ttc < Δt``: **scale down** ``(v, ω)`` by ``ttc / Δt`` (same arc, slower: the scaled command
+2. **steer**: the nearest turn rate ``ω' = ω ± k·steer_step`` (``k = 1 … steer_range / steer_step``, ``+``
+   before ``−``) whose arc at the same ``v`` is free for Δt replaces ``ω`` (a learned policy aims at a gap a
+   little off; slowing down on the blocked arc would creep toward the obstacle and stall in front of it).
+3. ``stop_ttc ≤ ttc < Δt``: **scale down** ``(v, ω)`` by ``ttc / Δt`` (same arc, slower: the scaled command
    has a time to collision of exactly Δt, so the robot decelerates smoothly as it approaches).
-3. the arc is blocked (``ttc < stop_ttc``):
+4. the arc is blocked (``ttc < stop_ttc``):
    a. **rotate in place** with the commanded ω when ``|ω| ≥ rotate_min_w`` and that rotation is free for Δt;
    b. **back up** at ``backup_speed`` when the command drives forward, the nearest point ahead is closer than
       ``backup_clearance`` and backing up is free for Δt (the scan's blind rear sector is not checked);
@@ -37,7 +40,7 @@ import enum
 import functools
 import math
 from dataclasses import dataclass
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -71,10 +74,12 @@ class Verdict(enum.IntEnum):
     ROTATE = 2
     BACK_UP = 3
     STOP = 4
+    STEER = 5
 
     @property
     def label(self) -> str:
-        """Lower-case name as written in the test vectors: ``pass``, ``scaled``, ``rotate``, ``back_up``, ``stop``."""
+        """Lower-case name as written in the test vectors: ``pass``, ``scaled``, ``rotate``, ``back_up``, ``stop``,
+        ``steer``."""
         return self.name.lower()
 
 
@@ -90,6 +95,8 @@ class SafetyConfig:
     rotate_min_w: float = 0.1  # recovery rotates in place only if the command turns at least this fast, rad/s
     backup_speed: float = 0.2  # recovery backing-up speed, m/s (0 disables backing up)
     backup_clearance: float = 0.05  # back up only when the nearest point ahead is closer than this, m
+    steer_range: float = 1.0  # a blocked arc may be replaced by a free one this far in ω at the same v (0: off), rad/s
+    steer_step: float = 0.1  # ω spacing of the candidate arcs, rad/s
     max_range: float = 5.0  # returns farther than this are ignored (unreachable within the horizon), m
 
     def check(self) -> SafetyConfig:
@@ -98,10 +105,13 @@ class SafetyConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise SafetyError("safety %s=%r must be a positive finite number" % (name, value))
-        for name in ("margin", "stop_ttc", "rotate_min_w", "backup_speed", "backup_clearance"):
+        for name in ("margin", "stop_ttc", "rotate_min_w", "backup_speed", "backup_clearance", "steer_range",
+                     "steer_step"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise SafetyError("safety %s=%r must be a finite number >= 0" % (name, value))
+        if self.steer_range > 0.0 and self.steer_step <= 0.0:
+            raise SafetyError("safety steer_step=%r must be > 0 when steer_range > 0" % (self.steer_step,))
         if self.stop_ttc > self.horizon:
             raise SafetyError(
                 "safety stop_ttc=%r s must not exceed horizon=%r s (a command would be blocked before it is "
@@ -288,6 +298,10 @@ class SafetyCheck:
         if ttc >= cfg.horizon:
             reason = "free for %.2f s" % ttc if math.isfinite(ttc) else "nothing in reach"
             return SafetyDecision(v, w, Verdict.PASS, ttc, reason)
+        steer = self._steer(pts, v, w)
+        if steer is not None:
+            return SafetyDecision(v, steer, Verdict.STEER, ttc,
+                                  "time to collision %.3f s: steered from w=%.2f to %.2f rad/s" % (ttc, w, steer))
         if ttc >= cfg.stop_ttc:
             k = ttc / cfg.horizon
             reason = "time to collision %.3f s: scaled by %.2f" % (ttc, k)
@@ -301,6 +315,19 @@ class SafetyCheck:
                     -cfg.backup_speed, 0.0, Verdict.BACK_UP, ttc, "obstacle %.3f m ahead: backing up" % ahead
                 )
         return SafetyDecision(0.0, 0.0, Verdict.STOP, ttc, "blocked: time to collision %.3f s" % ttc)
+
+    def _steer(self, pts: np.ndarray, v: float, w: float) -> Optional[float]:
+        """The turn rate nearest ``w`` (at most ``steer_range`` away, on the ``steer_step`` grid) whose arc at
+        speed ``v`` is free for the horizon, or ``None`` (also when ``v`` is 0: turning in place is not steered)."""
+        cfg = self.config
+        if v == 0.0 or cfg.steer_range <= 0.0 or cfg.steer_step <= 0.0:
+            return None
+        n = int(math.floor(cfg.steer_range / cfg.steer_step + 1e-9))
+        for k in range(1, n + 1):
+            for cand in (w + k * cfg.steer_step, w - k * cfg.steer_step):
+                if time_to_collision(pts, v, cand, cfg) >= cfg.horizon:
+                    return cand
+        return None
 
     def filter(self, scan: Scan, cmd: Action) -> Action:
         """The vetted command for ``cmd`` given ``scan`` (invalid beams are free space)."""
