@@ -149,3 +149,20 @@ def test_a_command_the_robot_does_not_execute_counts_as_a_stall_too():
     assert not any(rec.filter(1.5, 0.0, scan, 1.4, 0.05 * k, 0.0)[2] for k in range(100))
     assert not any(rec.filter(0.0, 1.0, scan, 0.0, 0.05 * k, 1.0)[2] for k in range(100))
     assert Action(*rec.filter(1.5, 0.2, scan, 1.4, 99.0, 0.2)[:2]) == Action(1.5, 0.2)
+
+
+def test_a_stall_recovery_makes_the_escape_memory_guide_at_once():
+    """As FSMT reports its recoveries as stuck events, so does the network's stall recovery: the memory's A*
+    guide takes over right after the first recovery instead of after a whole progress window."""
+    from lics.learning.checkpoint import load_checkpoint
+    from lics.learning.policy import LicsPolicy
+    from lics.types import Action
+
+    policy = LicsPolicy(load_checkpoint("models/lics.pt"), _Frozen(), 2.0, 3.14)
+    window = policy.escape.config.progress_window
+    obs = [Observation(scan=_wall_scan(), pose=Pose2D(0.0, 0.0, math.pi / 2), velocity=Action(0.0, 0.0),
+                       plan=Path(PLAN), stamp=0.05 * k) for k in range(40)]
+    for o in obs:
+        policy.act(o)
+    assert policy.recovery.recoveries >= 1 and 0.05 * 40 < window
+    assert policy.escape.guiding(obs[-1].stamp)  # stuck since the recovery, long before the progress window

@@ -8,27 +8,30 @@
 #   1. lics perf --json                                   -> build/bench/perf.json
 #   2. a handful of generated worlds (lics worlds generate, no BARN folder needed)
 #                                                         -> build/bench/worlds
-#   3. lics bench, 1 trial per world: fsmt, dwa and lics (lics only if models/lics.pt exists)
-#        static plan at 1.4 and 2.0 m/s                   -> build/bench/static
-#        A* plan at 1.4 m/s                               -> build/bench/astar
-#        lics with the safety filter on, 1.4 and 2.0 m/s  -> build/bench/safety
+#   3. lics bench, 1 trial per world: fsmt and dwa (safety filter off: their own collision checks), and lics
+#      as shipped, through the safety filter (LICS_SAFETY, default on; only if models/lics.pt exists)
+#        static plan at 1.4 and 2.0 m/s                   -> build/bench/static, build/bench/lics_static
+#        A* plan at 1.4 m/s                               -> build/bench/astar, build/bench/lics_astar
+#        lics with the safety filter the other way        -> build/bench/safety
 #   4. lics report (tables, report.json, plots)           -> build/bench/report
 #   With BARN_DIR=../shared/barn (any BARN folder) the worlds are the first FAST_WORLDS of its test50 split.
 #
 # FULL variant (`FULL=1 make bench`; the issue-7 experiments of the model card, hours on a laptop):
 #   BARN test50 (BARN_DIR, default ../shared/barn), 3 trials per world and setting:
-#     Table I    static plan, 1.2 1.4 1.6 1.8 2.0 m/s, lics fsmt dwa   -> build/bench/full/static
-#     Table II   A* plan at 1.4 m/s, lics fsmt dwa                     -> build/bench/full/astar
+#     Table I    static plan, 1.2 1.4 1.6 1.8 2.0 m/s, fsmt dwa        -> build/bench/full/static
+#                and lics (safety filter on)                           -> build/bench/full/lics_static
+#     Table II   A* plan at 1.4 m/s, fsmt dwa                          -> build/bench/full/astar
+#                and lics                                              -> build/bench/full/lics_astar
 #     Table III  the 16 hardest worlds by the experts' results (from the two runs above, in the report)
 #     Ablation   models/lics_{mlp,rnn,lstm,sigma0}.pt as policy lics, static plan, all speeds
 #                                                                      -> build/bench/full/ablation_NAME
-#     Safety     lics with the safety filter on at 1.4 and 2.0 m/s (off = Table I)
+#     Safety     lics with the safety filter off, every speed (on = Table I)
 #                                                                      -> build/bench/full/safety
 #   then lics report into build/bench/full/report and the `results` section of models/MODEL_CARD.md (with
 #   copies of report.json, tables.md and the PNGs in models/results/, which the card links to), and — when
 #   README.md has `<!-- BEGIN results -->` / `<!-- END results -->` markers — Table I and the plot into it.
 #   Trial count: 3 policies × 5 speeds × 50 worlds × 3 = 2250 (Table I) + 450 (II) + 750 per ablation model
-#   + 300 (safety).
+#   + 750 (safety).
 #
 # Environment:
 #   FULL=1           run the full variant
@@ -46,6 +49,8 @@
 #                    models/MODEL_CARD.md; MODEL_CARD= to leave it alone)
 #   RESUME=1         skip a run whose results.json already exists (a FULL run interrupted half-way)
 #   POLICIES=LIST    override the policies of Tables I/II (default fsmt,dwa + lics when the model exists)
+#   LICS_SAFETY=on|off  the safety filter of the lics rows (default on, as lics_node runs on the robot: the
+#                    report's Tables I-III and ablation show that setting, the safety table both)
 #   PERF=0           skip lics perf
 set -euo pipefail
 
@@ -119,31 +124,45 @@ elif [ "$HAVE_LICS" = 1 ]; then
 else
   MAIN=fsmt,dwa
 fi
-LICS_OPT=()
-case ",$MAIN," in *,lics,*) LICS_OPT=(--policy-opt "lics:model=$MODEL") ;; esac
+LICS_SAFETY=${LICS_SAFETY:-on}
+case "$LICS_SAFETY" in on) OTHER_SAFETY=off ;; off) OTHER_SAFETY=on ;;
+  *) echo "bench.sh: LICS_SAFETY=$LICS_SAFETY must be on or off" >&2; exit 2 ;; esac
+# lics runs apart from the experts: through the safety filter (LICS_SAFETY), the experts without it
+RUN_LICS=0
+EXPERTS=()
+IFS=',' read -r -a POLS <<< "$MAIN"
+for pol in "${POLS[@]}"; do
+  if [ "$pol" = lics ]; then RUN_LICS=$HAVE_LICS; else EXPERTS+=("$pol"); fi
+done
+EXPERT_LIST=$(IFS=','; echo "${EXPERTS[*]}")
+LICS_RUN=(--policy lics --policy-opt "lics:model=$MODEL" --safety "$LICS_SAFETY")
 
 COMMON=("${WORLD_ARGS[@]}" --trials "$TRIALS")
-RESULTS=("$OUT/static" "$OUT/astar")
+RESULTS=()
 LABELS=()
 
-# Table I: static plan, speed sweep
-run_bench "$OUT/static" "${COMMON[@]}" --policy "$MAIN" "${LICS_OPT[@]}" --planner static --speeds "$SPEEDS"
-# Table II (and III): A* at 1.4 m/s
-run_bench "$OUT/astar" "${COMMON[@]}" --policy "$MAIN" "${LICS_OPT[@]}" --planner astar --speeds 1.4
-
-if [ "$HAVE_LICS" = 1 ]; then
-  # safety on vs off (off = the static run above), at 1.4 and 2.0 m/s
-  run_bench "$OUT/safety" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" --planner static \
-    --speeds 1.4,2.0 --safety on
-  RESULTS+=("$OUT/safety")
+if [ -n "$EXPERT_LIST" ]; then
+  # Table I: static plan, speed sweep; Table II (and III): A* at 1.4 m/s
+  run_bench "$OUT/static" "${COMMON[@]}" --policy "$EXPERT_LIST" --planner static --speeds "$SPEEDS"
+  run_bench "$OUT/astar" "${COMMON[@]}" --policy "$EXPERT_LIST" --planner astar --speeds 1.4
+  RESULTS+=("$OUT/static" "$OUT/astar")
 fi
 
-if [ "$FULL" = 1 ] && [ "$HAVE_LICS" = 1 ]; then
+if [ "$RUN_LICS" = 1 ]; then
+  run_bench "$OUT/lics_static" "${COMMON[@]}" "${LICS_RUN[@]}" --planner static --speeds "$SPEEDS"
+  run_bench "$OUT/lics_astar" "${COMMON[@]}" "${LICS_RUN[@]}" --planner astar --speeds 1.4
+  # the safety filter the other way, same speeds
+  run_bench "$OUT/safety" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" --planner static \
+    --speeds "$SPEEDS" --safety "$OTHER_SAFETY"
+  RESULTS+=("$OUT/lics_static" "$OUT/lics_astar" "$OUT/safety")
+fi
+
+if [ "$FULL" = 1 ] && [ "$RUN_LICS" = 1 ]; then
   # the run-time additions: the network without the stall recovery, and without the escape memory as well
-  run_bench "$OUT/lics_norecovery" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" \
-    --policy-opt lics:recovery=false --planner static --speeds "$SPEEDS"
-  run_bench "$OUT/lics_reactive" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" \
-    --policy-opt lics:recovery=false --policy-opt lics:escape=false --planner static --speeds "$SPEEDS"
+  run_bench "$OUT/lics_norecovery" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:recovery=false \
+    --planner static --speeds "$SPEEDS"
+  run_bench "$OUT/lics_reactive" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:recovery=false \
+    --policy-opt lics:escape=false --planner static --speeds "$SPEEDS"
   RESULTS+=("$OUT/lics_norecovery" "$OUT/lics_reactive")
   LABELS+=(--label "$OUT/lics_norecovery=lics_norecovery" --label "$OUT/lics_reactive=lics_reactive")
 fi
@@ -158,8 +177,8 @@ if [ "$FULL" = 1 ]; then
       say "ablation $name: no $path, skipped (train it with tools/reproduce.sh)"
       continue
     fi
-    run_bench "$OUT/ablation_$name" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$path" --planner static \
-      --speeds "$SPEEDS"
+    run_bench "$OUT/ablation_$name" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$path" \
+      --safety "$LICS_SAFETY" --planner static --speeds "$SPEEDS"
     RESULTS+=("$OUT/ablation_$name")
     LABELS+=(--label "$OUT/ablation_$name=$name")
   done
@@ -188,8 +207,9 @@ fi
 if [ ${#CARD_ARGS[@]} -gt 0 ] && grep -q '<!-- BEGIN results -->' README.md 2>/dev/null; then
   CARD_ARGS+=(--readme README.md)
 fi
-say "lics report --results ${HAVE[*]} ${REPORT_LABELS[*]} --out $OUT/report ${CARD_ARGS[*]}"
-if ! lics report --results "${HAVE[@]}" "${REPORT_LABELS[@]}" --out "$OUT/report" "${CARD_ARGS[@]}"; then
+say "lics report --results ${HAVE[*]} ${REPORT_LABELS[*]} --safety-main $LICS_SAFETY --out $OUT/report ${CARD_ARGS[*]}"
+if ! lics report --results "${HAVE[@]}" "${REPORT_LABELS[@]}" --safety-main "$LICS_SAFETY" --out "$OUT/report" \
+    "${CARD_ARGS[@]}"; then
   FAILED+=("report")
 fi
 

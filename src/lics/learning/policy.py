@@ -51,8 +51,10 @@ class LicsPolicy:
             when the robot makes no progress toward the plan's end for its progress window, the local goal comes
             from an A* path on a costmap of the scans seen so far for a while, exactly as the FSMT expert did
             while it was recorded (the bags carry that guide). ``False``: the purely reactive network.
-        recovery: :class:`lics.experts.escape.StallRecovery`: after 1 s of standing still, rotate in place
-            toward the more open side (or back up) for 1.2 s, then hand back to the network.
+        recovery: :class:`lics.experts.escape.StallRecovery`: after 1 s of standing still (the network commands
+            nothing, or its command is held back downstream), rotate in place toward the more open side (or back
+            up) for 1.2 s, then hand back to the network; each recovery is also a stuck event of the escape
+            memory, which then guides at once, as FSMT's recoveries make it do.
         background_replan: the escape memory searches in a worker thread (``lics_node`` sets it: the control
             step never waits for an A* search); off in simulation, where it must be deterministic.
     """
@@ -144,7 +146,10 @@ class LicsPolicy:
         action = self._clip(vn * self._scale[0], wn * self._scale[1])
         if self.recovery is not None and math.isfinite(float(obs.stamp)):
             mv, mw = (float(obs.velocity.v), float(obs.velocity.w)) if obs.velocity is not None else (0.0, 0.0)
+            before = self.recovery.recoveries
             v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, mv, float(obs.stamp), mw)
+            if self.escape is not None and self.recovery.recoveries > before:
+                self.escape.stuck(float(obs.stamp))  # as FSMT reports its recoveries: guide from now on
             action = self._clip(v, w)
         return action
 
