@@ -121,7 +121,7 @@ def test_stall_recovery_turns_toward_the_open_side_then_hands_back():
     assert all(a.w > 0 for a in out[first:first + n_turn])  # one recovery lasts recover_time ...
     assert out[first + n_turn] == Action(0.0, 0.0)  # ... then the network has the robot again
     assert policy.recovery.recoveries == 2  # still stalled (the robot never moved here): a second one
-    r[:] = 0.3  # something inside the rotation circle: back up instead of turning
+    r[:] = 0.3  # obstacles all around, inside the swept rotation: it can turn neither way, so it backs up
     policy.reset()
     out = [policy.act(o) for o in obs]
     assert any(a.v < 0 and a.w == 0.0 for a in out)
@@ -166,3 +166,21 @@ def test_a_stall_recovery_makes_the_escape_memory_guide_at_once():
         policy.act(o)
     assert policy.recovery.recoveries >= 1 and 0.05 * 40 < window
     assert policy.escape.guiding(obs[-1].stamp)  # stuck since the recovery, long before the progress window
+
+
+def test_the_recovery_turns_the_other_way_when_the_footprint_cannot_turn_toward_the_open_side():
+    from lics.experts.escape import StallConfig, StallRecovery, _clearance
+    from lics.safety import SafetyConfig, time_to_collision
+
+    rec = StallRecovery(StallConfig())
+    ang = np.linspace(-2.35619, 2.35619, 720)
+    r = np.full(720, 3.0)
+    r[(ang > 0.95) & (ang < 1.0)] = 0.3  # one thin post at the left front corner: turning left sweeps into it
+    r[(ang < -0.2) & (ang > -1.5)] = 1.0  # the right side is more cluttered (but far enough to turn)
+    pts = Scan(r).points_base(max_range=3.0)
+    d = np.hypot(pts[:, 0], pts[:, 1])
+    assert _clearance(d[pts[:, 1] > 0]) > _clearance(d[pts[:, 1] < 0])  # by clearance, left is more open ...
+    assert time_to_collision(pts, 0.0, 1.2, SafetyConfig()) < 0.5 <= time_to_collision(pts, 0.0, -1.2, SafetyConfig())
+    out = [rec.filter(0.0, 0.0, Scan(r), 0.0, 0.05 * k, 0.0) for k in range(30)]
+    v, w, recovering = next(o for o in out if o[2])
+    assert v == 0.0 and w < 0  # ... but only a right turn is free

@@ -21,6 +21,7 @@ from typing import Any, Optional, Tuple
 
 import numpy as np
 
+from lics.safety import SafetyConfig, time_to_collision
 from lics.types import Scan
 
 __all__ = ["EscapeConfig", "EscapeMemory", "StallConfig", "StallRecovery"]
@@ -187,8 +188,7 @@ class StallConfig:
         stall_speed: m/s.  stall_turn: rad/s.
         recover_time: how long one recovery lasts, s.
         rotate_speed: in-place rotation rate of a recovery, rad/s.
-        backup_speed: backing-up speed when the rotation circle is not free, m/s.
-        rotation_radius: the footprint's rotation circle in base_link (Jackal: half diagonal + margin), m.
+        backup_speed: backing-up speed when the footprint can turn neither way, m/s.
     """
 
     stall_time: float = 1.0  # s
@@ -197,21 +197,22 @@ class StallConfig:
     recover_time: float = 1.2  # s
     rotate_speed: float = 1.2  # rad/s
     backup_speed: float = 0.2  # m/s
-    rotation_radius: float = 0.36  # m
 
 
 class StallRecovery:
     """FSMT's recovery for a policy that has none: a network whose labels average "turn left" and "turn right"
     in front of an obstacle can command (0, 0) for ever. After ``stall_time`` of standing still it rotates in
-    place toward the more open side for ``recover_time`` (backs up instead when an obstacle is inside the
-    rotation circle), then hands back to the policy.
+    place toward the more open side for ``recover_time`` (the other way when the footprint cannot turn that way,
+    checked with the safety layer's exact swept rectangle ``footprint``; backs up when it can turn neither way),
+    then hands back to the policy.
 
     A stall is judged on what the robot does, not only on what the policy says: a command that is not executed
     (a safety layer downstream holds the robot in front of a gap the network keeps driving at) leaves the
     measured speed and turn rate at zero for ``stall_time`` too, and gets the same recovery."""
 
-    def __init__(self, config: Optional[StallConfig] = None) -> None:
+    def __init__(self, config: Optional[StallConfig] = None, footprint: Optional[SafetyConfig] = None) -> None:
         self.config = config or StallConfig()
+        self.footprint = (footprint or SafetyConfig()).check()
         self.reset()
 
     def reset(self) -> None:
@@ -238,12 +239,16 @@ class StallRecovery:
             return v, w, False
         pts = scan.points_base(max_range=3.0)  # (n, 2) returns in base_link
         d = np.hypot(pts[:, 0], pts[:, 1])
-        if d.size and float(d.min()) < cfg.rotation_radius:
-            self._cmd = (-cfg.backup_speed, 0.0)
-        else:
-            # turn toward the side whose nearest returns (closest tenth) are farther away; no return = open
-            left, right = _clearance(d[pts[:, 1] > 0]), _clearance(d[pts[:, 1] < 0])
-            self._cmd = (0.0, cfg.rotate_speed if left >= right else -cfg.rotate_speed)
+        # turn toward the side whose nearest returns (closest tenth) are farther away (no return = open), if the
+        # footprint can turn that way for the safety horizon (the exact swept rectangle of lics.safety, which
+        # would stop a blocked turn anyway); else the other way; else back up
+        left, right = _clearance(d[pts[:, 1] > 0]), _clearance(d[pts[:, 1] < 0])
+        first = cfg.rotate_speed if left >= right else -cfg.rotate_speed
+        self._cmd = (-cfg.backup_speed, 0.0)
+        for turn in (first, -first):
+            if time_to_collision(pts, 0.0, turn, self.footprint) >= self.footprint.horizon:
+                self._cmd = (0.0, turn)
+                break
         self._until = now + cfg.recover_time
         self._still_since = None
         self.recoveries += 1
