@@ -184,3 +184,24 @@ def test_the_recovery_turns_the_other_way_when_the_footprint_cannot_turn_toward_
     out = [rec.filter(0.0, 0.0, Scan(r), 0.0, 0.05 * k, 0.0) for k in range(30)]
     v, w, recovering = next(o for o in out if o[2])
     assert v == 0.0 and w < 0  # ... but only a right turn is free
+
+
+def test_a_reversal_into_a_return_the_laser_saw_a_moment_ago_is_blocked():
+    """The laser sees ±135°: behind the robot it is blind, and so is the safety layer. The recovery remembers
+    the returns near the robot in odom, so backing into a post the robot has just turned away from is refused."""
+    from lics.experts.escape import StallConfig, StallRecovery
+
+    rec = StallRecovery(StallConfig())
+    ang = np.linspace(-2.35619, 2.35619, 720)
+    post = np.full(720, np.inf)
+    post[np.abs(ang) < 0.1] = 0.3  # a post 0.355 m ahead of base_link, 0.07 m off the front edge
+    facing = Pose2D(0.0, 0.0, 0.0)
+    rec.filter(0.5, 0.0, Scan(post), 0.5, 0.0, 0.0, facing)
+    turned = Pose2D(0.0, 0.0, math.pi)  # now it is behind, where the laser cannot see it
+    rec.filter(0.5, 0.0, Scan(np.full(720, np.inf)), 0.5, 0.05, 0.0, turned)
+    assert rec.reverse_blocked(-0.3, 0.0, turned)
+    assert not rec.reverse_blocked(0.3, 0.0, turned)  # only reversals are vetted here
+    assert not rec.reverse_blocked(-0.3, 0.0, Pose2D(0.0, 0.0, 0.0))  # facing it again: backing away is free
+    assert not rec.reverse_blocked(-0.3, 0.0, None)  # without a pose nothing is remembered
+    rec.filter(0.5, 0.0, Scan(np.full(720, np.inf)), 0.5, 10.0, 0.0, turned)
+    assert not rec.reverse_blocked(-0.3, 0.0, turned)  # forgotten after memory_time

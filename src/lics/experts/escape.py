@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional, Tuple
+from collections import deque
+from typing import Any, Deque, Optional, Tuple
 
 import numpy as np
 
@@ -189,6 +190,9 @@ class StallConfig:
         recover_time: how long one recovery lasts, s.
         rotate_speed: in-place rotation rate of a recovery, rad/s.
         backup_speed: backing-up speed when the footprint can turn neither way, m/s.
+        memory_time, memory_radius: returns within ``memory_radius`` of the robot seen during the last
+            ``memory_time`` (kept in odom, every fifth scan) are checked too, so a turn or a reversal does not
+            sweep into what the laser's blind rear sector hides now (needs the pose), s / m.
     """
 
     stall_time: float = 1.0  # s
@@ -197,6 +201,8 @@ class StallConfig:
     recover_time: float = 1.2  # s
     rotate_speed: float = 1.2  # rad/s
     backup_speed: float = 0.2  # m/s
+    memory_time: float = 3.0  # s
+    memory_radius: float = 1.0  # m
 
 
 class StallRecovery:
@@ -220,12 +226,46 @@ class StallRecovery:
         self._until = -math.inf
         self._cmd = (0.0, 0.0)
         self.recoveries = 0
+        self._memory: Deque[Tuple[float, np.ndarray]] = deque()  # (stamp, (n, 2) odom points)
+        self._calls = 0
+
+    def _remember(self, pts: np.ndarray, pose: Any, now: float) -> None:
+        """Keeps the returns near the robot in odom (every fifth scan), forgets those older than memory_time."""
+        cfg = self.config
+        while self._memory and now - self._memory[0][0] > cfg.memory_time:
+            self._memory.popleft()
+        self._calls += 1
+        if self._calls % 5 != 1:
+            return
+        near = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.memory_radius]
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        odom = np.stack([pose.x + c * near[:, 0] - s * near[:, 1], pose.y + s * near[:, 0] + c * near[:, 1]], 1)
+        self._memory.append((now, odom))
+
+    def _recalled(self, pose: Any) -> np.ndarray:
+        """The remembered returns in base_link at ``pose``, ``(n, 2)``."""
+        if not self._memory:
+            return np.zeros((0, 2))
+        pts = np.concatenate([p for _, p in self._memory])
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        dx, dy = pts[:, 0] - pose.x, pts[:, 1] - pose.y
+        return np.stack([c * dx + s * dy, -s * dx + c * dy], 1)
+
+    def reverse_blocked(self, v: float, w: float, pose: Any) -> bool:
+        """Whether backing up with ``(v < 0, w)`` sweeps into a remembered return within the safety horizon (the
+        laser does not see behind the robot, so neither does the safety layer; the memory has seen it)."""
+        if v >= 0.0 or pose is None or not self._memory:
+            return False
+        return time_to_collision(self._recalled(pose), v, w, self.footprint) < self.footprint.horizon
 
     def filter(self, v: float, w: float, scan: Scan, measured_v: float, now: float,
-               measured_w: float = 0.0) -> Tuple[float, float, bool]:
-        """``(v, w)`` the policy wants, the measured ``measured_v`` / ``measured_w`` (odometry) ->
-        ``(v, w, recovering)`` to execute."""
+               measured_w: float = 0.0, pose: Any = None) -> Tuple[float, float, bool]:
+        """``(v, w)`` the policy wants, the measured ``measured_v`` / ``measured_w`` (odometry) and the robot's
+        ``pose`` in odom (optional: without it nothing is remembered) -> ``(v, w, recovering)`` to execute."""
         cfg = self.config
+        pts = scan.points_base(max_range=3.0)  # (n, 2) returns in base_link
+        if pose is not None:
+            self._remember(pts, pose, now)
         if now < self._until:
             return self._cmd[0], self._cmd[1], True
         # standing still: the robot does not move (whatever was commanded) and does not turn
@@ -237,18 +277,23 @@ class StallRecovery:
             self._still_since = now
         if now - self._still_since < cfg.stall_time:
             return v, w, False
-        pts = scan.points_base(max_range=3.0)  # (n, 2) returns in base_link
-        d = np.hypot(pts[:, 0], pts[:, 1])
         # turn toward the side whose nearest returns (closest tenth) are farther away (no return = open), if the
         # footprint can turn that way for the safety horizon (the exact swept rectangle of lics.safety, which
-        # would stop a blocked turn anyway); else the other way; else back up
+        # would stop a blocked turn anyway); else the other way; else back up, if that is free
+        d = np.hypot(pts[:, 0], pts[:, 1])
         left, right = _clearance(d[pts[:, 1] > 0]), _clearance(d[pts[:, 1] < 0])
+        if pose is not None:
+            pts = np.concatenate([pts, self._recalled(pose)])  # what the laser saw around here lately, too
         first = cfg.rotate_speed if left >= right else -cfg.rotate_speed
-        self._cmd = (-cfg.backup_speed, 0.0)
+        horizon = self.footprint.horizon
+        self._cmd = (0.0, 0.0)  # boxed in: wait (the policy, or the escape guide, may find a way)
         for turn in (first, -first):
-            if time_to_collision(pts, 0.0, turn, self.footprint) >= self.footprint.horizon:
+            if time_to_collision(pts, 0.0, turn, self.footprint) >= horizon:
                 self._cmd = (0.0, turn)
                 break
+        else:
+            if time_to_collision(pts, -cfg.backup_speed, 0.0, self.footprint) >= horizon:
+                self._cmd = (-cfg.backup_speed, 0.0)
         self._until = now + cfg.recover_time
         self._still_since = None
         self.recoveries += 1

@@ -147,9 +147,12 @@ class LicsPolicy:
         if self.recovery is not None and math.isfinite(float(obs.stamp)):
             mv, mw = (float(obs.velocity.v), float(obs.velocity.w)) if obs.velocity is not None else (0.0, 0.0)
             before = self.recovery.recoveries
-            v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, mv, float(obs.stamp), mw)
+            v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, mv, float(obs.stamp), mw,
+                                                         obs.pose)
             if self.escape is not None and self.recovery.recoveries > before:
                 self.escape.stuck(float(obs.stamp))  # as FSMT reports its recoveries: guide from now on
+            if self.recovery.reverse_blocked(v, w, obs.pose):
+                v, w = 0.0, 0.0  # a reversal into something the laser saw a moment ago but cannot see now
             action = self._clip(v, w)
         return action
 
