@@ -16,8 +16,8 @@ then runs the same memory at run time to choose that plan.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections import deque
+from dataclasses import dataclass
 from typing import Any, Deque, Optional, Tuple
 
 import numpy as np
