@@ -177,6 +177,31 @@ def test_replace_section_markers():
         replace_section("<!-- BEGIN s -->\n", "s", "x")
 
 
+def test_rows_run_otherwise_than_the_main_safety_setting_say_which_way(monkeypatch, tmp_path):
+    """Tables and the speed-sweep legend name the safety setting of a row that differs from the main one."""
+    from lics import report as rep
+
+    assert rep._row_name("lics", True, True) == "**lics**"
+    assert rep._row_name("fsmt", False, True) == "fsmt (safety off)"
+    assert rep._row_name("lics", True, False) == "**lics** (safety on)"
+    labels = []
+    import matplotlib.axes
+
+    real = matplotlib.axes.Axes.plot
+
+    def spy(self, *args, **kw):
+        labels.append(kw.get("label"))
+        return real(self, *args, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", spy)
+    cell = {"success_pct": 100.0, "avg_time_s": 5.0, "avg_score": 0.5, "n_worlds": 1}
+    report = {"config": {"safety_main": True, "experts": ["fsmt"]},
+              "table1": {"speeds": [1.4], "rows": [{"label": "lics", "safety": True, "cells": {"1.4": cell}},
+                                                   {"label": "fsmt", "safety": False, "cells": {"1.4": cell}}]}}
+    rep.plot_speed_sweep(report, str(tmp_path / "s.png"))
+    assert "fsmt (safety off)" in labels and "lics" in labels and not any("safety on" in str(x) for x in labels)
+
+
 def test_labels_and_schema_errors(tmp_path):
     a = _write(tmp_path / "a", TRIALS)
     b = _write(tmp_path / "b", [_t("lics", 1.2, 0, 0, "S", 10, 0.4, model="other.pt")])

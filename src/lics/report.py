@@ -744,11 +744,13 @@ def _md_table(header: List[str], rows: List[List[str]], align: Optional[Sequence
     return "\n".join(lines)
 
 
+def _safety_suffix(safety: bool, safety_main: bool) -> str:
+    """`` (safety on)`` / `` (safety off)`` for a row run otherwise than the tables' main setting, else ``""``."""
+    return " (safety %s)" % ("on" if safety else "off") if safety != safety_main else ""
+
+
 def _row_name(label: str, safety: bool, safety_main: bool) -> str:
-    name = "**%s**" % label if label == "lics" else label
-    if safety != safety_main:
-        name += " (safety %s)" % ("on" if safety else "off")
-    return name
+    return ("**%s**" % label if label == "lics" else label) + _safety_suffix(safety, safety_main)
 
 
 def _speed_table_md(t: Dict[str, Any], safety_main: bool, model_col: bool = False) -> str:
@@ -938,7 +940,7 @@ def plot_speed_sweep(report: Dict[str, Any], path: str, title: Optional[str] = N
                     lw=2.4 if lab == "lics" else 1.7,
                     ls="--" if lab in experts else "-",
                     color=col,
-                    label=lab + (" (safety on)" if r["safety"] != report["config"]["safety_main"] else ""),
+                    label=lab + _safety_suffix(r["safety"], report["config"]["safety_main"]),
                     zorder=4 if lab == "lics" else 3,
                 )
         all_speeds = sorted({float(k) for r in rows for k, m in r["cells"].items() if m})
