@@ -52,9 +52,11 @@ class LicsPolicy:
             from an A* path on a costmap of the scans seen so far for a while, exactly as the FSMT expert did
             while it was recorded (the bags carry that guide). ``False``: the purely reactive network.
         recovery: :class:`lics.experts.escape.StallRecovery`: after 1 s of standing still (the network commands
-            nothing, or its command is held back downstream), rotate in place toward the more open side (or back
-            up) for 1.2 s, then hand back to the network; each recovery is also a stuck event of the escape
-            memory, which then guides at once, as FSMT's recoveries make it do.
+            nothing, or its command is held back downstream), rotate in place for 1.2 s the way the footprint can
+            turn (toward the more open side if both are free; else back up, if that is free), then hand back to
+            the network; each recovery is also a stuck event of the escape memory, which then guides at once, as
+            FSMT's recoveries make it do. The network's own reversals are refused where they would sweep into a
+            return the laser saw in the last 3 s (it is blind behind the robot).
         background_replan: the escape memory searches in a worker thread (``lics_node`` sets it: the control
             step never waits for an A* search); off in simulation, where it must be deterministic.
     """
