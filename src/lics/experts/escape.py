@@ -229,7 +229,7 @@ class StallRecovery:
         self._memory: Deque[Tuple[float, np.ndarray]] = deque()  # (stamp, (n, 2) odom points)
         self._calls = 0
 
-    def _remember(self, pts: np.ndarray, pose: Any, now: float) -> None:
+    def _remember(self, scan: Scan, pose: Any, now: float) -> None:
         """Keeps the returns near the robot in odom (every fifth scan), forgets those older than memory_time."""
         cfg = self.config
         while self._memory and now - self._memory[0][0] > cfg.memory_time:
@@ -237,19 +237,15 @@ class StallRecovery:
         self._calls += 1
         if self._calls % 5 != 1:
             return
+        pts = scan.points_base()
         near = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.memory_radius]
-        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-        odom = np.stack([pose.x + c * near[:, 0] - s * near[:, 1], pose.y + s * near[:, 0] + c * near[:, 1]], 1)
-        self._memory.append((now, odom))
+        self._memory.append((now, pose.to_parent(near)))
 
     def _recalled(self, pose: Any) -> np.ndarray:
         """The remembered returns in base_link at ``pose``, ``(n, 2)``."""
         if not self._memory:
             return np.zeros((0, 2))
-        pts = np.concatenate([p for _, p in self._memory])
-        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-        dx, dy = pts[:, 0] - pose.x, pts[:, 1] - pose.y
-        return np.stack([c * dx + s * dy, -s * dx + c * dy], 1)
+        return pose.to_local(np.concatenate([p for _, p in self._memory]))
 
     def reverse_blocked(self, v: float, w: float, pose: Any) -> bool:
         """Whether backing up with ``(v < 0, w)`` sweeps into a remembered return within the safety horizon (the
@@ -263,9 +259,8 @@ class StallRecovery:
         """``(v, w)`` the policy wants, the measured ``measured_v`` / ``measured_w`` (odometry) and the robot's
         ``pose`` in odom (optional: without it nothing is remembered) -> ``(v, w, recovering)`` to execute."""
         cfg = self.config
-        pts = scan.points_base(max_range=3.0)  # (n, 2) returns in base_link
         if pose is not None:
-            self._remember(pts, pose, now)
+            self._remember(scan, pose, now)
         if now < self._until:
             return self._cmd[0], self._cmd[1], True
         # standing still: the robot does not move (whatever was commanded) and does not turn
@@ -280,6 +275,7 @@ class StallRecovery:
         # turn toward the side whose nearest returns (closest tenth) are farther away (no return = open), if the
         # footprint can turn that way for the safety horizon (the exact swept rectangle of lics.safety, which
         # would stop a blocked turn anyway); else the other way; else back up, if that is free
+        pts = scan.points_base(max_range=3.0)  # (n, 2) returns in base_link
         d = np.hypot(pts[:, 0], pts[:, 1])
         left, right = _clearance(d[pts[:, 1] > 0]), _clearance(d[pts[:, 1] < 0])
         if pose is not None:
