@@ -4,6 +4,8 @@ steering in the worst case for steering (a wall 0.45 m ahead plus 500 random poi
     .venv/bin/python tools/safety_bench.py
 """
 
+from __future__ import annotations
+
 import time
 
 import numpy as np
