@@ -203,5 +203,96 @@ def test_a_reversal_into_a_return_the_laser_saw_a_moment_ago_is_blocked():
     assert not rec.reverse_blocked(0.3, 0.0, turned)  # only reversals are vetted here
     assert not rec.reverse_blocked(-0.3, 0.0, Pose2D(0.0, 0.0, 0.0))  # facing it again: backing away is free
     assert not rec.reverse_blocked(-0.3, 0.0, None)  # without a pose nothing is remembered
-    rec.filter(0.5, 0.0, Scan(np.full(720, np.inf)), 0.5, 10.0, 0.0, turned)
-    assert not rec.reverse_blocked(-0.3, 0.0, turned)  # forgotten after memory_time
+    rec.filter(0.0, 0.0, Scan(np.full(720, np.inf)), 0.0, 60.0, 0.0, turned)
+    assert rec.reverse_blocked(-0.3, 0.0, turned)  # a minute of wriggling in a pocket does not wipe it ...
+    rec.filter(0.0, 0.0, Scan(np.full(720, np.inf)), 0.0, 0.1 + rec.config.memory_time, 0.0, turned)
+    assert not rec.reverse_blocked(-0.3, 0.0, turned)  # ... but memory_time does (odometry drifts)
+
+
+def test_the_memory_stands_for_the_hidden_part_of_what_the_laser_saw():
+    """Only an obstacle's near face is seen: behind it, along each ray, the memory keeps two more points
+    (hidden_depth / 2 and hidden_depth farther), so a post whose seen face clears the footprint but whose body
+    does not is still avoided once it is out of view."""
+    from lics.experts.escape import StallConfig, StallRecovery
+
+    rec = StallRecovery(StallConfig())
+    ang = np.linspace(-2.35619, 2.35619, 720)
+    face = np.full(720, np.inf)
+    k = int(np.argmin(np.abs(ang)))
+    face[k] = 1.0 - 0.055  # one return 1.0 m ahead of base_link (the laser sits 0.055 m forward)
+    rec.filter(0.0, 0.0, Scan(face), 0.0, 0.0, 0.0, Pose2D(0.0, 0.0, 0.0))
+    behind = rec._recalled(Pose2D(0.0, 0.0, math.pi))  # turned round: the post is now in the blind sector
+    xs = np.sort(behind[np.abs(behind[:, 1]) < 0.05, 0])
+    depth = rec.config.hidden_depth
+    cell = rec.config.memory_cell
+    assert len(xs) == 3
+    assert np.allclose(xs, [-1.0 - depth, -1.0 - depth / 2, -1.0], atol=cell)  # the face and two hidden points
+
+
+def test_a_guided_recovery_backs_out_of_a_pocket_along_the_way_out():
+    """In a dead end that is too narrow to turn in, with the escape memory's way out behind the robot, the
+    recovery backs out along it instead of rotating (blocked) or waiting."""
+    from lics.experts.escape import StallConfig, StallRecovery
+    from lics.safety import SafetyConfig, time_to_collision
+
+    ang = np.linspace(-2.35619, 2.35619, 720)
+    c, sn = np.cos(ang), np.sin(ang)
+    mx = 0.055  # the laser's x in base_link
+    with np.errstate(divide="ignore", invalid="ignore"):  # walls at y = ±0.30 beside it and x = 0.40 ahead
+        side = np.where(np.abs(sn) > 1e-6, 0.30 / np.abs(sn), np.inf)
+        front = np.where(c > 1e-6, (0.40 - mx) / c, np.inf)
+    r = np.minimum(side, front)
+    scan = Scan(r)
+    pts = scan.points_base(max_range=3.0)
+    fp = SafetyConfig()
+    assert time_to_collision(pts, 0.0, 1.2, fp) < 0.5 and time_to_collision(pts, 0.0, -1.2, fp) < 0.5  # no turning
+    pose = Pose2D(0.0, 0.0, 0.0)
+    way_out = np.stack([np.linspace(0.0, -3.0, 31), np.zeros(31)], 1)  # straight back, then (not shown) on
+    calls = []
+
+    def guide():
+        calls.append(1)
+        return way_out
+
+    rec = StallRecovery(StallConfig())
+    out = [rec.filter(0.0, 0.0, scan, 0.0, 0.05 * k, 0.0, pose, guide=guide) for k in range(30)]
+    v, w, recovering = next(o for o in out if o[2])
+    assert recovering and v < 0 and abs(w) <= 0.3 + 1e-9  # backs out, (nearly) straight
+    assert rec.guided_recoveries == 1 and len(calls) == 1  # asked once, when the recovery started
+    # no way out given (or guided recoveries off): the unguided recovery (here: back up straight, if free)
+    for r2 in (StallRecovery(StallConfig()), StallRecovery(StallConfig(guided=False))):
+        out = [r2.filter(0.0, 0.0, scan, 0.0, 0.05 * k, 0.0, pose,
+                         guide=(guide if not r2.config.guided else (lambda: None))) for k in range(30)]
+        assert r2.guided_recoveries == 0
+        assert next(o for o in out if o[2])[:2] == (-r2.config.backup_speed, 0.0)
+
+
+def test_a_guided_recovery_gives_up_to_the_unguided_one_when_nothing_gets_nearer():
+    """Walls all round, inside every primitive's sweep: nothing gets nearer the way out, so the recovery is the
+    unguided one (which here can only wait)."""
+    from lics.experts.escape import StallConfig, StallRecovery
+
+    rec = StallRecovery(StallConfig())
+    r = np.full(720, 0.3)
+    way_out = np.stack([np.linspace(0.0, -3.0, 31), np.zeros(31)], 1)
+    pose = Pose2D(0.0, 0.0, 0.0)
+    # the robot turned round in here a moment ago: the wall behind it is remembered too
+    rec.filter(0.0, 0.0, Scan(r), 0.0, 0.0, 0.0, Pose2D(0.0, 0.0, math.pi))
+    out = [rec.filter(0.0, 0.0, Scan(r), 0.0, 0.05 * k, 0.0, pose, guide=lambda: way_out) for k in range(1, 30)]
+    assert next(o for o in out if o[2])[:2] == (0.0, 0.0) and rec.guided_recoveries == 0
+
+
+def test_the_escape_memory_gives_its_way_out_at_once_and_lics_can_turn_guidance_off():
+    from lics.experts.escape import EscapeMemory
+
+    mem = EscapeMemory(FsmtConfig().escape_config())
+    assert mem.way_out(Pose2D(0.0, 0.0, math.pi / 2), 0.0) is None  # no map yet
+    mem.guide(_wall_scan(), Pose2D(0.0, 0.0, math.pi / 2), PLAN, 0.0)
+    path = mem.way_out(Pose2D(0.0, 0.0, math.pi / 2), 0.05)
+    assert path is not None and path.shape[1] == 2 and mem.guiding(0.05)  # a stuck event with its path
+    assert np.hypot(*(path[-1] - PLAN[-1])) < 0.5  # toward the plan's end
+    policy = make_lics(2.0, 3.14, guided_recovery="false")
+    assert policy.recovery.config.guided is False
+    assert make_lics(2.0, 3.14).recovery.config.guided is True
+    with pytest.raises(LicsPolicyError, match="guided_recovery"):
+        make_lics(2.0, 3.14, guided_recovery="maybe")

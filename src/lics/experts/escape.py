@@ -15,10 +15,10 @@ then runs the same memory at run time to choose that plan.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections import deque
 from dataclasses import dataclass
-from typing import Any, Deque, Optional, Tuple
+from typing import Any, Callable, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -100,6 +100,19 @@ class EscapeMemory:
         """A stuck event reported by the planner (guides from now on, with a fresh path)."""
         self.last_stuck = now
         self._replanned = -math.inf
+
+    def way_out(self, pose: Any, now: float) -> Optional[np.ndarray]:
+        """A stuck event that wants the way out at once: the memory path from ``pose`` as ``(n, 2)`` odom points,
+        or None (no map yet, no path). Searches now in the caller; in ``background`` mode it never waits and
+        gives the latest finished path (a fresh search starts for the next step)."""
+        self.stuck(now)
+        if self._astar is None:
+            return None
+        if self.background:
+            return self._path_background(pose, now)
+        self._astar.replan(pose, now)
+        self._replanned = now
+        return self._found()
 
     def guiding(self, now: float) -> bool:
         return now - self.last_stuck <= self.config.escape_time
@@ -186,13 +199,31 @@ class StallConfig:
     Attributes:
         stall_time: the measured speed below ``stall_speed`` and the measured turn rate below ``stall_turn``
             this long counts as a stall (whether the policy commands nothing or its command is held back), s.
+            With the pose: moving less than ``stall_speed × stall_time`` and turning less than half
+            ``stall_turn × stall_time`` in that time (a dithering policy goes nowhere too).
         stall_speed: m/s.  stall_turn: rad/s.
         recover_time: how long one recovery lasts, s.
         rotate_speed: in-place rotation rate of a recovery, rad/s.
         backup_speed: backing-up speed when the footprint can turn neither way, m/s.
-        memory_time, memory_radius: returns within ``memory_radius`` of the robot seen during the last
-            ``memory_time`` (kept in odom, every fifth scan) are checked too, so a turn or a reversal does not
-            sweep into what the laser's blind rear sector hides now (needs the pose), s / m.
+        memory_time, memory_radius, memory_cell: returns within ``memory_radius`` of the robot seen during the
+            last ``memory_time`` (cells of ``memory_cell`` in odom) are checked too, so a turn or a reversal does
+            not sweep into what the laser's blind rear sector hides now, however long the robot has wriggled
+            there (needs the pose), s / m / m.
+        blind_margin, hidden_depth, edge_angle: only the faces the laser saw are known, not what lies behind
+            them: each remembered return stands with two more points ``hidden_depth`` / 2 and ``hidden_depth``
+            farther along its ray, and they are kept ``blind_margin`` farther from the footprint than the scan's
+            (for the grid's rounding too) — as are the scan's own returns within ``edge_angle`` of the blind
+            sector's edges, seen at a grazing angle (m, m, rad).
+        memory_step, memory_turn: a scan is remembered only once the robot has moved this far or turned this
+            much since the last remembered one (standing still adds nothing), m / rad.
+        guided: when the caller gives a way out (the escape memory's A* path), a recovery is the motion
+            primitive (a constant ``(v, w)`` for ``recover_time`` or as long as it is free, at least
+            ``guided_min_time``; ``v`` in ``guided_speeds`` — in place or backing up —, else in
+            ``guided_forward``; ``w`` on a grid of ``guided_turns`` rates within ±``rotate_speed``) whose swept
+            footprint is free and that ends
+            nearest the path's point ``carrot_distance`` ahead (plus ``heading_weight`` × the bearing error, m/rad)
+            — backing out of a pocket the way it came in, for instance; without a path, or when no primitive gets
+            nearer, the unguided rotation above.
     """
 
     stall_time: float = 1.0  # s
@@ -201,8 +232,21 @@ class StallConfig:
     recover_time: float = 1.2  # s
     rotate_speed: float = 1.2  # rad/s
     backup_speed: float = 0.2  # m/s
-    memory_time: float = 3.0  # s
-    memory_radius: float = 1.0  # m
+    memory_time: float = 120.0  # s
+    memory_radius: float = 2.0  # m
+    memory_cell: float = 0.03  # m
+    blind_margin: float = 0.03  # m
+    hidden_depth: float = 0.15  # m
+    edge_angle: float = 0.26  # rad
+    memory_step: float = 0.05  # m
+    memory_turn: float = 0.2  # rad
+    guided: bool = True
+    guided_speeds: Tuple[float, ...] = (-0.25, -0.1, 0.0)  # m/s
+    guided_forward: Tuple[float, ...] = (0.1, 0.25)  # m/s
+    guided_turns: int = 9
+    guided_min_time: float = 0.4  # s
+    carrot_distance: float = 1.0  # m
+    heading_weight: float = 0.3  # m/rad
 
 
 class StallRecovery:
@@ -219,81 +263,257 @@ class StallRecovery:
     def __init__(self, config: Optional[StallConfig] = None, footprint: Optional[SafetyConfig] = None) -> None:
         self.config = config or StallConfig()
         self.footprint = (footprint or SafetyConfig()).check()
+        # what the laser cannot see now is known only from the faces it saw before: a wider margin there
+        self.blind_footprint = dataclasses.replace(self.footprint,
+                                                   margin=self.footprint.margin + self.config.blind_margin).check()
         self.reset()
 
     def reset(self) -> None:
         self._still_since: Optional[float] = None
+        self._anchor: Optional[Tuple[float, float, float, float]] = None  # x, y, yaw, t where stillness began
         self._until = -math.inf
         self._cmd = (0.0, 0.0)
         self.recoveries = 0
-        self._memory: Deque[Tuple[float, np.ndarray]] = deque()  # (stamp, (n, 2) odom points)
-        self._calls = 0
+        self.guided_recoveries = 0
+        self._cells: Dict[Tuple[int, int], float] = {}  # odom grid cell of a return -> when last seen
+        self._stores = 0
+        self._recall: Optional[Tuple[np.ndarray, np.ndarray]] = None  # cached cell centres and stamps
+        self._last_now = -math.inf
+        self._stored: Optional[Tuple[float, float, float]] = None  # pose of the last remembered scan
+        self._fov: Optional[Tuple[float, float, float, float]] = None  # laser x, y, first and last beam angle
+        self._edge = np.zeros((0, 2))  # the latest scan's returns near the edges of the blind sector
 
     def _remember(self, scan: Scan, pose: Any, now: float) -> None:
-        """Keeps the returns near the robot in odom (every fifth scan), forgets those older than memory_time."""
+        """Marks the cells of the returns within memory_radius (odom grid of memory_cell); forgets cells seen
+        last more than memory_time ago (odometry drifts) or farther than twice memory_radius away."""
         cfg = self.config
-        while self._memory and now - self._memory[0][0] > cfg.memory_time:
-            self._memory.popleft()
-        self._calls += 1
-        if self._calls % 5 != 1:
-            return
+        spec = scan.spec
+        self._fov = (float(spec.mount.x), float(spec.mount.y), float(spec.angle_min + spec.mount.yaw),
+                     float(spec.angle_max + spec.mount.yaw))
         pts = scan.points_base()
-        near = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.memory_radius]
-        self._memory.append((now, pose.to_parent(near)))
+        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.memory_radius]
+        mx, my, a_min, a_max = self._fov
+        # an obstacle goes on behind the face the laser saw: points hidden_depth / 2 and hidden_depth farther
+        # along each ray stand for its unseen part (a BARN post is 0.15 m across)
+        ray = pts - np.array([mx, my])
+        ray /= np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)[:, None]
+        pts = np.concatenate([pts, pts + 0.5 * cfg.hidden_depth * ray, pts + cfg.hidden_depth * ray])
+        bearing = np.arctan2(pts[:, 1] - my, pts[:, 0] - mx)
+        self._edge = pts[(bearing < a_min + cfg.edge_angle) | (bearing > a_max - cfg.edge_angle)]
+        xy = (float(pose.x), float(pose.y))
+        yaw = float(pose.yaw)
+        if self._stored is not None:  # a scan from (nearly) the same pose adds nothing
+            sx, sy, syaw = self._stored
+            turned = abs(math.atan2(math.sin(yaw - syaw), math.cos(yaw - syaw)))
+            if math.hypot(xy[0] - sx, xy[1] - sy) < cfg.memory_step and turned < cfg.memory_turn:
+                return
+        self._stored = (xy[0], xy[1], yaw)
+        cells = np.floor(pose.to_parent(pts) / cfg.memory_cell).astype(np.int64)
+        for c in set(zip(cells[:, 0].tolist(), cells[:, 1].tolist())):
+            self._cells[c] = now
+        self._stores += 1
+        if self._stores % 20 == 0:  # prune now and then
+            far = (2.0 * cfg.memory_radius / cfg.memory_cell) ** 2
+            cx, cy = xy[0] / cfg.memory_cell, xy[1] / cfg.memory_cell
+            self._cells = {c: t for c, t in self._cells.items()
+                           if now - t <= cfg.memory_time and (c[0] - cx) ** 2 + (c[1] - cy) ** 2 <= far}
+        self._recall = None
 
     def _recalled(self, pose: Any) -> np.ndarray:
-        """The remembered returns in base_link at ``pose``, ``(n, 2)``."""
-        if not self._memory:
+        """The returns within ``memory_radius`` that the laser does not see well from ``pose`` now, in base_link,
+        ``(n, 2)``: the remembered cells (their centres) in its blind rear sector, and the latest scan's returns
+        within ``edge_angle`` of the sector's edges (seen at a grazing angle, most of such a post is hidden)."""
+        if self._fov is None:
             return np.zeros((0, 2))
-        return pose.to_local(np.concatenate([p for _, p in self._memory]))
+        cfg = self.config
+        mx, my, a_min, a_max = self._fov
+        pts = self._edge
+        if self._cells:
+            if self._recall is None:
+                keys = np.array(list(self._cells.keys()), dtype=np.float64).reshape(-1, 2)
+                stamps = np.fromiter(self._cells.values(), dtype=np.float64, count=len(self._cells))
+                self._recall = ((keys + 0.5) * cfg.memory_cell, stamps)
+            centres, stamps = self._recall
+            mem = pose.to_local(centres[stamps >= self._last_now - cfg.memory_time])
+            bearing = np.arctan2(mem[:, 1] - my, mem[:, 0] - mx)
+            keep = (np.hypot(mem[:, 0], mem[:, 1]) <= cfg.memory_radius) & ((bearing < a_min) | (bearing > a_max))
+            pts = np.concatenate([pts, mem[keep]])
+        return pts
+
+    def _free(self, seen: np.ndarray, recalled: np.ndarray, v: float, w: float, duration: float) -> bool:
+        """Whether ``(v, w)`` keeps the footprint off the scan's returns ``seen`` and (with ``blind_margin``
+        more) off the ``recalled`` ones for ``duration`` seconds."""
+        return (time_to_collision(seen, v, w, self.footprint) >= duration
+                and time_to_collision(recalled, v, w, self.blind_footprint) >= duration)
 
     def reverse_blocked(self, v: float, w: float, pose: Any) -> bool:
         """Whether backing up with ``(v < 0, w)`` sweeps into a remembered return within the safety horizon (the
         laser does not see behind the robot, so neither does the safety layer; the memory has seen it)."""
-        if v >= 0.0 or pose is None or not self._memory:
+        if v >= 0.0 or pose is None or self._fov is None:
             return False
-        return time_to_collision(self._recalled(pose), v, w, self.footprint) < self.footprint.horizon
+        return time_to_collision(self._recalled(pose), v, w, self.blind_footprint) < self.footprint.horizon
 
     def filter(self, v: float, w: float, scan: Scan, measured_v: float, now: float,
-               measured_w: float = 0.0, pose: Any = None) -> Tuple[float, float, bool]:
+               measured_w: float = 0.0, pose: Any = None,
+               guide: Optional[Callable[[], Optional[np.ndarray]]] = None) -> Tuple[float, float, bool]:
         """``(v, w)`` the policy wants, the measured ``measured_v`` / ``measured_w`` (odometry) and the robot's
-        ``pose`` in odom (optional: without it nothing is remembered) -> ``(v, w, recovering)`` to execute."""
+        ``pose`` in odom (optional: without it nothing is remembered) -> ``(v, w, recovering)`` to execute.
+
+        ``guide``: called only when a recovery starts; returns the way out as ``(n, 2)`` odom points (or None),
+        which makes the recovery a guided one (see :class:`StallConfig`)."""
         cfg = self.config
+        self._last_now = now
         if pose is not None:
             self._remember(scan, pose, now)
         if now < self._until:
             return self._cmd[0], self._cmd[1], True
-        # standing still: the robot does not move (whatever was commanded) and does not turn
-        still = abs(measured_v) < cfg.stall_speed and abs(measured_w) < cfg.stall_turn
-        if not still:
-            self._still_since = None
-            return v, w, False
-        if self._still_since is None:
-            self._still_since = now
-        if now - self._still_since < cfg.stall_time:
-            return v, w, False
+        # standing still: the robot does not move (whatever was commanded) and does not turn; with a pose, judged
+        # on where it got to (a policy that dithers, nudging forward and back, goes nowhere either)
+        if pose is not None:
+            x, y, yaw = float(pose.x), float(pose.y), float(pose.yaw)
+            a = self._anchor
+            if a is None or math.hypot(x - a[0], y - a[1]) >= cfg.stall_speed * cfg.stall_time or abs(
+                    math.atan2(math.sin(yaw - a[2]), math.cos(yaw - a[2]))) >= 0.5 * cfg.stall_turn * cfg.stall_time:
+                self._anchor = (x, y, yaw, now)
+                return v, w, False
+            if now - a[3] < cfg.stall_time:
+                return v, w, False
+        else:
+            still = abs(measured_v) < cfg.stall_speed and abs(measured_w) < cfg.stall_turn
+            if not still:
+                self._still_since = None
+                return v, w, False
+            if self._still_since is None:
+                self._still_since = now
+            if now - self._still_since < cfg.stall_time:
+                return v, w, False
+        self._anchor = None
         # turn toward the side whose nearest returns (closest tenth) are farther away (no return = open), if the
         # footprint can turn that way for the safety horizon (the exact swept rectangle of lics.safety, which
         # would stop a blocked turn anyway); else the other way; else back up, if that is free
         pts = scan.points_base(max_range=3.0)  # (n, 2) returns in base_link
         d = np.hypot(pts[:, 0], pts[:, 1])
         left, right = _clearance(d[pts[:, 1] > 0]), _clearance(d[pts[:, 1] < 0])
-        if pose is not None:
-            pts = np.concatenate([pts, self._recalled(pose)])  # what the laser saw around here lately, too
+        # what the laser saw around here lately and cannot see now, too
+        mem = self._recalled(pose) if pose is not None else np.zeros((0, 2))
         first = cfg.rotate_speed if left >= right else -cfg.rotate_speed
         horizon = self.footprint.horizon
         self._cmd = (0.0, 0.0)  # boxed in: wait (the policy, or the escape guide, may find a way)
-        for turn in (first, -first):
-            if time_to_collision(pts, 0.0, turn, self.footprint) >= horizon:
-                self._cmd = (0.0, turn)
-                break
+        path = guide() if (guide is not None and cfg.guided and pose is not None) else None
+        chosen = self._guided(pts, mem, pose, path) if path is not None else None
+        until = now + cfg.recover_time
+        if chosen is not None:
+            self._cmd = chosen[:2]
+            until = now + chosen[2]
+            self.guided_recoveries += 1
         else:
-            if time_to_collision(pts, -cfg.backup_speed, 0.0, self.footprint) >= horizon:
-                self._cmd = (-cfg.backup_speed, 0.0)
-        self._until = now + cfg.recover_time
+            for turn in (first, -first):
+                if self._free(pts, mem, 0.0, turn, horizon):
+                    self._cmd = (0.0, turn)
+                    break
+            else:
+                if self._free(pts, mem, -cfg.backup_speed, 0.0, max(horizon, cfg.recover_time)):
+                    self._cmd = (-cfg.backup_speed, 0.0)
+        self._until = until
         self._still_since = None
         self.recoveries += 1
         return self._cmd[0], self._cmd[1], True
+
+
+    def _guided(self, pts: np.ndarray, mem: np.ndarray, pose: Any,
+                path: np.ndarray) -> Optional[Tuple[float, float, float]]:
+        """The free primitive that ends nearest the path's carrot, ``(v, w, duration)``; None when none gets
+        nearer."""
+        cfg = self.config
+        path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+        if len(path) < 2 or not np.all(np.isfinite(path)):
+            return None
+        carrot = pose.to_local(_carrot(path, np.array([pose.x, pose.y]), cfg.carrot_distance)[None, :])[0]
+        duration = cfg.recover_time
+
+        def cost(x: float, y: float, th: float) -> float:
+            bearing = math.atan2(carrot[1] - y, carrot[0] - x) - th
+            bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+            return math.hypot(carrot[0] - x, carrot[1] - y) + cfg.heading_weight * abs(bearing)
+
+        best, best_cost = None, cost(0.0, 0.0, 0.0) - 0.05  # must get at least 5 cm (or 1/6 rad) nearer
+        # turning in place or backing up first (driving on is the network's part); forward only when neither helps
+        for speeds in (cfg.guided_speeds, cfg.guided_forward):
+            for v in speeds:
+                for w in np.linspace(-cfg.rotate_speed, cfg.rotate_speed, max(2, int(cfg.guided_turns))):
+                    w = float(w)
+                    if v == 0.0 and abs(w) < 1e-9:
+                        continue
+                    if cost(*_arc_end(v, w, duration)) >= best_cost:  # cannot win even at full length
+                        continue
+                    # as far as it is free (stopping 0.1 s short), at least guided_min_time
+                    free = min(time_to_collision(pts, v, w, self.footprint),
+                               time_to_collision(mem, v, w, self.blind_footprint)) - 0.1
+                    t = min(duration, free)
+                    if t < cfg.guided_min_time:
+                        continue
+                    c = cost(*_arc_end(v, w, t))
+                    if c < best_cost:
+                        best, best_cost = (float(v), w, float(t)), c
+            if best is not None:
+                break
+        if best is None:  # wedged (nothing gets nearer): the free primitive that ends farthest from everything
+            best = self._unwedge(pts, mem, duration)
+        return best
+
+    def _unwedge(self, seen: np.ndarray, mem: np.ndarray, duration: float) -> Optional[Tuple[float, float, float]]:
+        """The free primitive whose end pose has the most clearance (distance from the footprint rectangle to the
+        nearest return), if that beats the clearance here by a centimetre; ``(v, w, duration)`` or None."""
+        cfg = self.config
+        pts = np.concatenate([seen, mem])
+        if len(pts) == 0:
+            return None
+        a, b = self.footprint.half_length, self.footprint.half_width
+
+        def clearance(x: float, y: float, th: float) -> float:
+            c, s_ = math.cos(th), math.sin(th)
+            dx, dy = pts[:, 0] - x, pts[:, 1] - y
+            lx, ly = np.abs(c * dx + s_ * dy) - a, np.abs(-s_ * dx + c * dy) - b
+            return float(np.min(np.hypot(np.maximum(lx, 0.0), np.maximum(ly, 0.0))))
+
+        best, best_clear = None, clearance(0.0, 0.0, 0.0) + 0.01
+        for v in cfg.guided_speeds + cfg.guided_forward:
+            for w in np.linspace(-cfg.rotate_speed, cfg.rotate_speed, max(2, int(cfg.guided_turns))):
+                w = float(w)
+                if v == 0.0 and abs(w) < 1e-9:
+                    continue
+                t = min(duration, min(time_to_collision(seen, v, w, self.footprint),
+                                      time_to_collision(mem, v, w, self.blind_footprint)) - 0.1)
+                if t < cfg.guided_min_time:
+                    continue
+                c = clearance(*_arc_end(v, w, t))
+                if c > best_clear:
+                    best, best_clear = (float(v), w, float(t)), c
+        return best
+
+
+def _arc_end(v: float, w: float, t: float) -> Tuple[float, float, float]:
+    """Pose ``(x, y, yaw)`` in the start frame after driving ``(v, w)`` for ``t`` seconds."""
+    th = w * t
+    if abs(w) < 1e-9:
+        return v * t, 0.0, 0.0
+    r = v / w
+    return r * math.sin(th), r * (1.0 - math.cos(th)), th
+
+
+def _carrot(path: np.ndarray, xy: np.ndarray, ahead: float) -> np.ndarray:
+    """The point ``ahead`` metres along ``path`` (n, 2) from its point nearest ``xy`` (its end if shorter)."""
+    i = int(np.argmin(np.hypot(path[:, 0] - xy[0], path[:, 1] - xy[1])))
+    seg = np.hypot(*np.diff(path[i:], axis=0).T)
+    if seg.size == 0:
+        return path[-1].copy()
+    run = np.cumsum(seg)
+    j = int(np.searchsorted(run, ahead))
+    if j >= len(seg):
+        return path[-1].copy()
+    before = run[j] - seg[j]
+    f = (ahead - before) / seg[j] if seg[j] > 0 else 0.0
+    return path[i + j] + f * (path[i + j + 1] - path[i + j])
 
 
 def _clearance(d: np.ndarray) -> float:

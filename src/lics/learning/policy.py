@@ -57,6 +57,9 @@ class LicsPolicy:
             the network; each recovery is also a stuck event of the escape memory, which then guides at once, as
             FSMT's recoveries make it do. The network's own reversals are refused where they would sweep into a
             return the laser saw in the last 3 s (it is blind behind the robot).
+        guided_recovery: with the escape memory, a recovery asks it for the way out at once (A* on the memory
+            costmap) and drives the free 1.2 s motion primitive (forward, in place or backing up) that ends
+            nearest that path 1 m ahead; the unguided rotation when there is no path or no primitive gets nearer.
         background_replan: the escape memory searches in a worker thread (``lics_node`` sets it: the control
             step never waits for an A* search); off in simulation, where it must be deterministic.
     """
@@ -65,7 +68,7 @@ class LicsPolicy:
 
     def __init__(self, checkpoint: Checkpoint, runner: Any, max_v: float, max_w: float,
                  lookahead: Optional[float] = None, action_mode: str = "clip", escape: bool = True,
-                 recovery: bool = True, background_replan: bool = False) -> None:
+                 recovery: bool = True, background_replan: bool = False, guided_recovery: bool = True) -> None:
         if action_mode not in ACTION_MODES:
             raise LicsPolicyError("action_mode=%r must be one of %s" % (action_mode, ", ".join(ACTION_MODES)))
         self.checkpoint = checkpoint
@@ -90,9 +93,9 @@ class LicsPolicy:
         self.guide_plan: Optional[np.ndarray] = None
         self.recovery: Optional[Any] = None
         if recovery:
-            from lics.experts.escape import StallRecovery
+            from lics.experts.escape import StallConfig, StallRecovery
 
-            self.recovery = StallRecovery()
+            self.recovery = StallRecovery(StallConfig(guided=bool(guided_recovery)))
         self.recovering = False
 
     def reset(self) -> None:
@@ -106,6 +109,7 @@ class LicsPolicy:
     def _plan(self, obs: Observation) -> Any:
         """The plan to take the local goal from: the given one, or the escape memory's path while it guides."""
         self.guide_plan = None
+        self._escape_ran = False
         plan = obs.plan
         if self.escape is None or plan is None or len(plan) == 0 or not math.isfinite(float(obs.stamp)):
             return plan
@@ -113,6 +117,7 @@ class LicsPolicy:
         if not np.all(np.isfinite(pts)):
             return plan
         guide, guided = self.escape.guide(obs.scan, obs.pose, pts, float(obs.stamp))
+        self._escape_ran = True
         if not guided:
             return plan
         self.guide_plan = guide
@@ -148,11 +153,23 @@ class LicsPolicy:
         action = self._clip(vn * self._scale[0], wn * self._scale[1])
         if self.recovery is not None and math.isfinite(float(obs.stamp)):
             mv, mw = (float(obs.velocity.v), float(obs.velocity.w)) if obs.velocity is not None else (0.0, 0.0)
+            now = float(obs.stamp)
             before = self.recovery.recoveries
-            v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, mv, float(obs.stamp), mw,
-                                                         obs.pose)
-            if self.escape is not None and self.recovery.recoveries > before:
-                self.escape.stuck(float(obs.stamp))  # as FSMT reports its recoveries: guide from now on
+            asked = []
+
+            def way_out() -> Optional[np.ndarray]:  # called only when a recovery starts: a stuck event + its path
+                asked.append(True)
+                if self.escape is None:
+                    return None
+                if not self._escape_ran:  # no usable plan this step: no memory path either
+                    self.escape.stuck(now)
+                    return None
+                return self.escape.way_out(obs.pose, now)
+
+            v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, mv, now, mw, obs.pose,
+                                                         guide=way_out)
+            if self.escape is not None and self.recovery.recoveries > before and not asked:
+                self.escape.stuck(now)  # as FSMT reports its recoveries: guide from now on
             if self.recovery.reverse_blocked(v, w, obs.pose):
                 v, w = 0.0, 0.0  # a reversal into something the laser saw a moment ago but cannot see now
             action = self._clip(v, w)
@@ -225,7 +242,7 @@ def _sidecar_onnx(path: str, digest: str) -> Optional[bytes]:
 def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: str = "auto",
               lookahead: Optional[float] = None, action_mode: str = "clip", arch: Optional[str] = None,
               escape: Any = True, recovery: Any = True, background_replan: Any = False,
-              **options: Any) -> LicsPolicy:
+              guided_recovery: Any = True, **options: Any) -> LicsPolicy:
     """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
 
     Args:
@@ -239,6 +256,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         escape: the escape memory (see :class:`LicsPolicy`); ``false`` for the purely reactive network.
         recovery: the stall recovery (see :class:`LicsPolicy`); ``false`` turns it off.
         background_replan: escape searches in a worker thread (see :class:`LicsPolicy`).
+        guided_recovery: recoveries follow the escape memory's way out (see :class:`LicsPolicy`); ``false``: the
+            unguided rotation only.
 
     Raises:
         CheckpointError: the checkpoint is missing, corrupt, tampered or of another architecture.
@@ -247,7 +266,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
     if options:
         raise LicsPolicyError("unknown options for the lics policy: %s" % ", ".join(sorted(options)))
     ckpt, runner = _load_cached(resolve_model_path(str(model)), backend, arch)
-    flags = {"escape": escape, "recovery": recovery, "background_replan": background_replan}
+    flags = {"escape": escape, "recovery": recovery, "background_replan": background_replan,
+             "guided_recovery": guided_recovery}
     for name, value in flags.items():
         if isinstance(value, str):
             if value.lower() not in ("true", "false", "1", "0", "on", "off"):
@@ -255,4 +275,5 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
             flags[name] = value.lower() in ("true", "1", "on")
     return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode,
                       escape=bool(flags["escape"]), recovery=bool(flags["recovery"]),
-                      background_replan=bool(flags["background_replan"]))
+                      background_replan=bool(flags["background_replan"]),
+                      guided_recovery=bool(flags["guided_recovery"]))
