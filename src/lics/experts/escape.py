@@ -250,11 +250,13 @@ class StallConfig:
 
 
 class StallRecovery:
-    """FSMT's recovery for a policy that has none: a network whose labels average "turn left" and "turn right"
-    in front of an obstacle can command (0, 0) for ever. After ``stall_time`` of standing still it rotates in
-    place toward the more open side for ``recover_time`` (the other way when the footprint cannot turn that way,
-    checked with the safety layer's exact swept rectangle ``footprint``; backs up when it can turn neither way),
-    then hands back to the policy.
+    """FSMT's kind of recovery for a policy that has none: a network whose labels average "turn left" and "turn
+    right" in front of an obstacle can command (0, 0), or dither, for ever. After ``stall_time`` without getting
+    anywhere it drives one recovery of up to ``recover_time``, then hands back to the policy. Given a way out
+    (``guide``: the escape memory's A* path), the recovery is the free motion primitive that gets nearest it (see
+    :class:`StallConfig`); otherwise it rotates in place toward the more open side (the other way when the
+    footprint cannot turn that way, checked with the safety layer's exact swept rectangle ``footprint``; backs up
+    when it can turn neither way). Every check also covers what the laser saw behind the robot (``memory_*``).
 
     A stall is judged on what the robot does, not only on what the policy says: a command that is not executed
     (a safety layer downstream holds the robot in front of a gap the network keeps driving at) leaves the

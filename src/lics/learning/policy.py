@@ -51,15 +51,17 @@ class LicsPolicy:
             when the robot makes no progress toward the plan's end for its progress window, the local goal comes
             from an A* path on a costmap of the scans seen so far for a while, exactly as the FSMT expert did
             while it was recorded (the bags carry that guide). ``False``: the purely reactive network.
-        recovery: :class:`lics.experts.escape.StallRecovery`: after 1 s of standing still (the network commands
-            nothing, or its command is held back downstream), rotate in place for 1.2 s the way the footprint can
-            turn (toward the more open side if both are free; else back up, if that is free), then hand back to
-            the network; each recovery is also a stuck event of the escape memory, which then guides at once, as
-            FSMT's recoveries make it do. The network's own reversals are refused where they would sweep into a
-            return the laser saw in the last 3 s (it is blind behind the robot).
+        recovery: :class:`lics.experts.escape.StallRecovery`: after 1 s without getting anywhere (the network
+            commands nothing, dithers, or its command is held back downstream), a recovery of up to 1.2 s (see
+            ``guided_recovery``; unguided: rotate in place the way the footprint can turn, toward the more open
+            side if both are free, else back up if that is free), then the network again; each recovery is also
+            a stuck event of the escape memory, which then guides at once, as FSMT's recoveries make it do. The
+            network's own reversals are refused where they would sweep into what the laser saw behind the
+            robot (it is blind there).
         guided_recovery: with the escape memory, a recovery asks it for the way out at once (A* on the memory
-            costmap) and drives the free 1.2 s motion primitive (forward, in place or backing up) that ends
-            nearest that path 1 m ahead; the unguided rotation when there is no path or no primitive gets nearer.
+            costmap) and drives the free motion primitive (in place or backing up first, forward only when
+            neither helps) that ends nearest that path 1 m ahead; when nothing gets nearer, the one that leaves
+            the most room; the unguided rotation when there is no path.
         background_replan: the escape memory searches in a worker thread (``lics_node`` sets it: the control
             step never waits for an A* search); off in simulation, where it must be deterministic.
     """
