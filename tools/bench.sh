@@ -163,8 +163,28 @@ if [ "$FULL" = 1 ] && [ "$RUN_LICS" = 1 ]; then
     --planner static --speeds "$SPEEDS"
   run_bench "$OUT/lics_reactive" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:recovery=false \
     --policy-opt lics:escape=false --planner static --speeds "$SPEEDS"
-  RESULTS+=("$OUT/lics_norecovery" "$OUT/lics_reactive")
-  LABELS+=(--label "$OUT/lics_norecovery=lics_norecovery" --label "$OUT/lics_reactive=lics_reactive")
+  # the stall recovery without the escape memory's way out (FSMT-style rotation only)
+  run_bench "$OUT/lics_unguided" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:guided_recovery=false \
+    --planner static --speeds "$SPEEDS"
+  RESULTS+=("$OUT/lics_norecovery" "$OUT/lics_reactive" "$OUT/lics_unguided")
+  LABELS+=(--label "$OUT/lics_norecovery=lics_norecovery" --label "$OUT/lics_reactive=lics_reactive"
+           --label "$OUT/lics_unguided=lics_unguided")
+  # what noise injection buys the bare network (no escape memory, no recovery), without and with the layer:
+  # the σ = 0.25 model against the σ = 0 one
+  REACTIVE=(--policy-opt lics:recovery=false --policy-opt lics:escape=false --planner static --speeds "$SPEEDS")
+  run_bench "$OUT/lics_reactive_nosafety" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" \
+    --safety off "${REACTIVE[@]}"
+  RESULTS+=("$OUT/lics_reactive_nosafety")
+  LABELS+=(--label "$OUT/lics_reactive_nosafety=lics_reactive")
+  SIGMA0=${SIGMA0:-models/lics_sigma0.pt}
+  if [ -f "$SIGMA0" ]; then
+    for s in on off; do
+      run_bench "$OUT/lics_sigma0_reactive_$s" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$SIGMA0" \
+        --safety "$s" "${REACTIVE[@]}"
+      RESULTS+=("$OUT/lics_sigma0_reactive_$s")
+      LABELS+=(--label "$OUT/lics_sigma0_reactive_$s=lics_sigma0_reactive")
+    done
+  fi
 fi
 
 if [ "$FULL" = 1 ]; then
