@@ -45,3 +45,20 @@ def test_shipped_model_crosses_a_generated_world(seed, planner):
     result = run_trial(generate_world(seed), policy, make_planner(planner), TrialConfig(max_v=1.4, seed=seed))
     assert result.success and not result.collided, result.out_line()
     assert result.nav_metric > 0.4 and result.steps > 10
+
+
+def test_the_fast_bench_of_the_shipped_chain_crosses_its_worlds(tmp_path):
+    """``lics bench --fast`` (4 generated worlds, 1 trial) with LiCS as shipped: model, escape memory, guided
+    recovery, through the safety layer — the CI variant of the model card's experiments."""
+    import json
+
+    from lics.cli import main
+
+    out = tmp_path / "fast"
+    rc = main(["bench", "--fast", "--policy", "lics", "--policy-opt", "lics:model=%s" % MODEL, "--speeds",
+               "1.4,2.0", "--safety", "on", "--out", str(out), "--no-progress"])
+    assert rc == 0
+    doc = json.loads((out / "results.json").read_text())
+    assert len(doc["trials"]) == 8
+    assert not any(t["collided"] for t in doc["trials"])
+    assert sum(t["success"] for t in doc["trials"]) >= 7, [t["out_line"] for t in doc["trials"]]
