@@ -277,13 +277,13 @@ class StallRecovery:
         self._cmd = (0.0, 0.0)
         self.recoveries = 0
         self.guided_recoveries = 0
-        self._cells: Dict[Tuple[int, int], float] = {}  # odom grid cell of a return -> when last seen
+        self._cells: Dict[int, float] = {}  # odom grid cell of a return (packed key) -> when last seen
         self._stores = 0
         self._recall: Optional[Tuple[np.ndarray, np.ndarray]] = None  # cached cell centres and stamps
         self._last_now = -math.inf
         self._stored: Optional[Tuple[float, float, float]] = None  # pose of the last remembered scan
         self._fov: Optional[Tuple[float, float, float, float]] = None  # laser x, y, first and last beam angle
-        self._edge = np.zeros((0, 2))  # the latest scan's returns near the edges of the blind sector
+        self._near = np.zeros((0, 2))  # the latest scan's returns within memory_radius, base_link
 
     def _remember(self, scan: Scan, pose: Any, now: float) -> None:
         """Marks the cells of the returns within memory_radius (odom grid of memory_cell); forgets cells seen
@@ -292,16 +292,9 @@ class StallRecovery:
         spec = scan.spec
         self._fov = (float(spec.mount.x), float(spec.mount.y), float(spec.angle_min + spec.mount.yaw),
                      float(spec.angle_max + spec.mount.yaw))
-        pts = scan.points_base()
-        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.memory_radius]
-        mx, my, a_min, a_max = self._fov
-        # an obstacle goes on behind the face the laser saw: points hidden_depth / 2 and hidden_depth farther
-        # along each ray stand for its unseen part (a BARN post is 0.15 m across)
-        ray = pts - np.array([mx, my])
-        ray /= np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)[:, None]
-        pts = np.concatenate([pts, pts + 0.5 * cfg.hidden_depth * ray, pts + cfg.hidden_depth * ray])
-        bearing = np.arctan2(pts[:, 1] - my, pts[:, 0] - mx)
-        self._edge = pts[(bearing < a_min + cfg.edge_angle) | (bearing > a_max - cfg.edge_angle)]
+        reach = cfg.memory_radius + math.hypot(spec.mount.x, spec.mount.y)  # base_link radius -> laser range
+        pts = scan.points_base(max_range=reach)
+        self._near = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.memory_radius]
         xy = (float(pose.x), float(pose.y))
         yaw = float(pose.yaw)
         if self._stored is not None:  # a scan from (nearly) the same pose adds nothing
@@ -310,16 +303,31 @@ class StallRecovery:
             if math.hypot(xy[0] - sx, xy[1] - sy) < cfg.memory_step and turned < cfg.memory_turn:
                 return
         self._stored = (xy[0], xy[1], yaw)
-        cells = np.floor(pose.to_parent(pts) / cfg.memory_cell).astype(np.int64)
-        for c in set(zip(cells[:, 0].tolist(), cells[:, 1].tolist())):
-            self._cells[c] = now
+        cells = np.floor(pose.to_parent(self._with_hidden(self._near)) / cfg.memory_cell).astype(np.int64)
+        self._cells.update(dict.fromkeys(np.unique(_cell_codes(cells)).tolist(), now))  # the latest stamp
         self._stores += 1
         if self._stores % 20 == 0:  # prune now and then
+            codes, stamps = self._cell_arrays()
+            c = _cell_decode(codes)
             far = (2.0 * cfg.memory_radius / cfg.memory_cell) ** 2
             cx, cy = xy[0] / cfg.memory_cell, xy[1] / cfg.memory_cell
-            self._cells = {c: t for c, t in self._cells.items()
-                           if now - t <= cfg.memory_time and (c[0] - cx) ** 2 + (c[1] - cy) ** 2 <= far}
+            keep = (now - stamps <= cfg.memory_time) & ((c[:, 0] - cx) ** 2 + (c[:, 1] - cy) ** 2 <= far)
+            self._cells = dict(zip(codes[keep].tolist(), stamps[keep].tolist()))
         self._recall = None
+
+    def _with_hidden(self, pts: np.ndarray) -> np.ndarray:
+        """``pts`` (base_link) and, for each, the points hidden_depth / 2 and hidden_depth farther along its ray
+        from the laser: an obstacle goes on behind the face the laser saw (a BARN post is 0.15 m across)."""
+        mx, my = self._fov[0], self._fov[1]
+        ray = pts - np.array([mx, my])
+        ray /= np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)[:, None]
+        depth = self.config.hidden_depth
+        return np.concatenate([pts, pts + 0.5 * depth * ray, pts + depth * ray])
+
+    def _cell_arrays(self) -> Tuple[np.ndarray, np.ndarray]:
+        codes = np.fromiter(self._cells.keys(), dtype=np.int64, count=len(self._cells))
+        stamps = np.fromiter(self._cells.values(), dtype=np.float64, count=len(self._cells))
+        return codes, stamps
 
     def _recalled(self, pose: Any) -> np.ndarray:
         """The returns within ``memory_radius`` that the laser does not see well from ``pose`` now, in base_link,
@@ -329,12 +337,13 @@ class StallRecovery:
             return np.zeros((0, 2))
         cfg = self.config
         mx, my, a_min, a_max = self._fov
-        pts = self._edge
+        pts = self._with_hidden(self._near)
+        bearing = np.arctan2(pts[:, 1] - my, pts[:, 0] - mx)
+        pts = pts[(bearing < a_min + cfg.edge_angle) | (bearing > a_max - cfg.edge_angle)]
         if self._cells:
             if self._recall is None:
-                keys = np.array(list(self._cells.keys()), dtype=np.float64).reshape(-1, 2)
-                stamps = np.fromiter(self._cells.values(), dtype=np.float64, count=len(self._cells))
-                self._recall = ((keys + 0.5) * cfg.memory_cell, stamps)
+                codes, stamps = self._cell_arrays()
+                self._recall = ((_cell_decode(codes).astype(np.float64) + 0.5) * cfg.memory_cell, stamps)
             centres, stamps = self._recall
             mem = pose.to_local(centres[stamps >= self._last_now - cfg.memory_time])
             bearing = np.arctan2(mem[:, 1] - my, mem[:, 0] - mx)
@@ -492,6 +501,20 @@ class StallRecovery:
                 if c > best_clear:
                     best, best_clear = (float(v), w, float(t)), c
         return best
+
+
+_CELL_BIAS = 1 << 20  # cell indices (|i| < 2**20: ±31 km at 3 cm) packed into one non-negative int64 key
+_CELL_SPAN = 1 << 21
+
+
+def _cell_codes(cells: np.ndarray) -> np.ndarray:
+    """``(n, 2)`` int64 cell indices -> ``(n,)`` int64 keys."""
+    return (cells[:, 0] + _CELL_BIAS) * _CELL_SPAN + (cells[:, 1] + _CELL_BIAS)
+
+
+def _cell_decode(codes: np.ndarray) -> np.ndarray:
+    """Keys of :func:`_cell_codes` -> ``(n, 2)`` int64 cell indices."""
+    return np.stack([codes // _CELL_SPAN - _CELL_BIAS, codes % _CELL_SPAN - _CELL_BIAS], 1)
 
 
 def _arc_end(v: float, w: float, t: float) -> Tuple[float, float, float]:
