@@ -220,10 +220,10 @@ class StallConfig:
             primitive (a constant ``(v, w)`` for ``recover_time`` or as long as it is free, at least
             ``guided_min_time``; ``v`` in ``guided_speeds`` — in place or backing up —, else in
             ``guided_forward``; ``w`` on a grid of ``guided_turns`` rates within ±``rotate_speed``) whose swept
-            footprint is free and that ends
-            nearest the path's point ``carrot_distance`` ahead (plus ``heading_weight`` × the bearing error, m/rad)
-            — backing out of a pocket the way it came in, for instance; without a path, or when no primitive gets
-            nearer, the unguided rotation above.
+            footprint is free and that ends nearest the path's point ``carrot_distance`` ahead (plus
+            ``heading_weight`` × the bearing error, m/rad) — backing out of a pocket the way it came in, for
+            instance; when none gets nearer (wedged), the free primitive that ends with the most room around the
+            footprint; without a path, or when nothing is free, the unguided rotation above.
     """
 
     stall_time: float = 1.0  # s
