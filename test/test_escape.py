@@ -296,3 +296,22 @@ def test_the_escape_memory_gives_its_way_out_at_once_and_lics_can_turn_guidance_
     assert make_lics(2.0, 3.14).recovery.config.guided is True
     with pytest.raises(LicsPolicyError, match="guided_recovery"):
         make_lics(2.0, 3.14, guided_recovery="maybe")
+
+
+def test_a_wedged_robot_moves_to_where_it_has_room_when_nothing_gets_nearer():
+    """A post 1.5 cm off the robot's left side blocks every turn in place. When no primitive gets nearer the way
+    out, the recovery takes the free one that ends with the most room around the footprint (here: ahead or back, off
+    the post) rather than waiting for ever; when there is no room to gain, nothing."""
+    from lics.experts.escape import StallConfig, StallRecovery
+    from lics.safety import SafetyConfig, time_to_collision
+
+    fp = SafetyConfig()
+    post = np.stack([np.linspace(-0.03, 0.03, 7), np.full(7, fp.half_width + 0.015)], 1)  # base_link
+    assert time_to_collision(post, 0.0, 1.2, fp) < 0.4 and time_to_collision(post, 0.0, -1.2, fp) < 0.4
+    rec = StallRecovery(StallConfig())
+    v, w, t = rec._unwedge(post, np.zeros((0, 2)), 1.2)
+    assert v != 0.0 and t >= rec.config.guided_min_time  # drives (ahead or back), not a turn in place ...
+    assert time_to_collision(post, v, w, fp) >= t  # ... and the whole primitive is free
+    walls = np.concatenate([np.stack([np.linspace(-3, 3, 300), np.full(300, s * (fp.half_width + 0.015))], 1)
+                            for s in (1.0, -1.0)])  # a corridor just wider than the robot: no room to gain
+    assert rec._unwedge(walls, np.zeros((0, 2)), 1.2) is None
