@@ -18,12 +18,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, Iterator, Optional, Tuple
 
 import numpy as np
 
 from lics.safety import SafetyConfig, time_to_collision
-from lics.types import Scan
+from lics.types import Scan, wrap_angle
 
 __all__ = ["EscapeConfig", "EscapeMemory", "StallConfig", "StallRecovery"]
 
@@ -299,7 +299,7 @@ class StallRecovery:
         yaw = float(pose.yaw)
         if self._stored is not None:  # a scan from (nearly) the same pose adds nothing
             sx, sy, syaw = self._stored
-            turned = abs(math.atan2(math.sin(yaw - syaw), math.cos(yaw - syaw)))
+            turned = abs(wrap_angle(yaw - syaw))
             if math.hypot(xy[0] - sx, xy[1] - sy) < cfg.memory_step and turned < cfg.memory_turn:
                 return
         self._stored = (xy[0], xy[1], yaw)
@@ -351,11 +351,24 @@ class StallRecovery:
             pts = np.concatenate([pts, mem[keep]])
         return pts
 
+    def _free_for(self, seen: np.ndarray, recalled: np.ndarray, v: float, w: float) -> float:
+        """How long ``(v, w)`` keeps the footprint off the scan's returns ``seen`` and (with ``blind_margin``
+        more) off the ``recalled`` ones, s."""
+        return min(time_to_collision(seen, v, w, self.footprint),
+                   time_to_collision(recalled, v, w, self.blind_footprint))
+
     def _free(self, seen: np.ndarray, recalled: np.ndarray, v: float, w: float, duration: float) -> bool:
-        """Whether ``(v, w)`` keeps the footprint off the scan's returns ``seen`` and (with ``blind_margin``
-        more) off the ``recalled`` ones for ``duration`` seconds."""
-        return (time_to_collision(seen, v, w, self.footprint) >= duration
-                and time_to_collision(recalled, v, w, self.blind_footprint) >= duration)
+        """Whether ``(v, w)`` is free (see :meth:`_free_for`) for ``duration`` seconds."""
+        return self._free_for(seen, recalled, v, w) >= duration
+
+    def _primitives(self, speeds: Tuple[float, ...]) -> Iterator[Tuple[float, float]]:
+        """The recovery's motion primitives ``(v, w)``: each speed with ``guided_turns`` rates within
+        ±``rotate_speed``, standing still left out."""
+        cfg = self.config
+        for v in speeds:
+            for w in np.linspace(-cfg.rotate_speed, cfg.rotate_speed, max(2, int(cfg.guided_turns))):
+                if not (v == 0.0 and abs(float(w)) < 1e-9):
+                    yield v, float(w)
 
     def reverse_blocked(self, v: float, w: float, pose: Any) -> bool:
         """Whether backing up with ``(v < 0, w)`` sweeps into a remembered return within the safety horizon (the
@@ -383,8 +396,8 @@ class StallRecovery:
         if pose is not None:
             x, y, yaw = float(pose.x), float(pose.y), float(pose.yaw)
             a = self._anchor
-            if a is None or math.hypot(x - a[0], y - a[1]) >= cfg.stall_speed * cfg.stall_time or abs(
-                    math.atan2(math.sin(yaw - a[2]), math.cos(yaw - a[2]))) >= 0.5 * cfg.stall_turn * cfg.stall_time:
+            if a is None or math.hypot(x - a[0], y - a[1]) >= cfg.stall_speed * cfg.stall_time \
+                    or abs(wrap_angle(yaw - a[2])) >= 0.5 * cfg.stall_turn * cfg.stall_time:
                 self._anchor = (x, y, yaw, now)
                 return v, w, False
             if now - a[3] < cfg.stall_time:
@@ -443,29 +456,22 @@ class StallRecovery:
         duration = cfg.recover_time
 
         def cost(x: float, y: float, th: float) -> float:
-            bearing = math.atan2(carrot[1] - y, carrot[0] - x) - th
-            bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+            bearing = wrap_angle(math.atan2(carrot[1] - y, carrot[0] - x) - th)
             return math.hypot(carrot[0] - x, carrot[1] - y) + cfg.heading_weight * abs(bearing)
 
         best, best_cost = None, cost(0.0, 0.0, 0.0) - 0.05  # must get at least 5 cm (or 1/6 rad) nearer
         # turning in place or backing up first (driving on is the network's part); forward only when neither helps
         for speeds in (cfg.guided_speeds, cfg.guided_forward):
-            for v in speeds:
-                for w in np.linspace(-cfg.rotate_speed, cfg.rotate_speed, max(2, int(cfg.guided_turns))):
-                    w = float(w)
-                    if v == 0.0 and abs(w) < 1e-9:
-                        continue
-                    if cost(*_arc_end(v, w, duration)) >= best_cost:  # cannot win even at full length
-                        continue
-                    # as far as it is free (stopping 0.1 s short), at least guided_min_time
-                    free = min(time_to_collision(pts, v, w, self.footprint),
-                               time_to_collision(mem, v, w, self.blind_footprint)) - 0.1
-                    t = min(duration, free)
-                    if t < cfg.guided_min_time:
-                        continue
-                    c = cost(*_arc_end(v, w, t))
-                    if c < best_cost:
-                        best, best_cost = (float(v), w, float(t)), c
+            for v, w in self._primitives(speeds):
+                if cost(*_arc_end(v, w, duration)) >= best_cost:  # cannot win even at full length
+                    continue
+                # as far as it is free (stopping 0.1 s short), at least guided_min_time
+                t = min(duration, self._free_for(pts, mem, v, w) - 0.1)
+                if t < cfg.guided_min_time:
+                    continue
+                c = cost(*_arc_end(v, w, t))
+                if c < best_cost:
+                    best, best_cost = (float(v), w, float(t)), c
             if best is not None:
                 break
         if best is None:  # wedged (nothing gets nearer): the free primitive that ends farthest from everything
@@ -488,18 +494,13 @@ class StallRecovery:
             return float(np.min(np.hypot(np.maximum(lx, 0.0), np.maximum(ly, 0.0))))
 
         best, best_clear = None, clearance(0.0, 0.0, 0.0) + 0.01
-        for v in cfg.guided_speeds + cfg.guided_forward:
-            for w in np.linspace(-cfg.rotate_speed, cfg.rotate_speed, max(2, int(cfg.guided_turns))):
-                w = float(w)
-                if v == 0.0 and abs(w) < 1e-9:
-                    continue
-                t = min(duration, min(time_to_collision(seen, v, w, self.footprint),
-                                      time_to_collision(mem, v, w, self.blind_footprint)) - 0.1)
-                if t < cfg.guided_min_time:
-                    continue
-                c = clearance(*_arc_end(v, w, t))
-                if c > best_clear:
-                    best, best_clear = (float(v), w, float(t)), c
+        for v, w in self._primitives(cfg.guided_speeds + cfg.guided_forward):
+            t = min(duration, self._free_for(seen, mem, v, w) - 0.1)
+            if t < cfg.guided_min_time:
+                continue
+            c = clearance(*_arc_end(v, w, t))
+            if c > best_clear:
+                best, best_clear = (float(v), w, float(t)), c
         return best
 
 
