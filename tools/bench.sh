@@ -161,8 +161,8 @@ if [ "$FULL" = 1 ] && [ "$RUN_LICS" = 1 ]; then
   # the run-time additions: the network without the stall recovery, and without the escape memory as well
   run_bench "$OUT/lics_norecovery" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:recovery=false \
     --planner static --speeds "$SPEEDS"
-  run_bench "$OUT/lics_reactive" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:recovery=false \
-    --policy-opt lics:escape=false --planner static --speeds "$SPEEDS"
+  REACTIVE=(--policy-opt lics:recovery=false --policy-opt lics:escape=false --planner static --speeds "$SPEEDS")
+  run_bench "$OUT/lics_reactive" "${COMMON[@]}" "${LICS_RUN[@]}" "${REACTIVE[@]}"
   # the stall recovery without the escape memory's way out (FSMT-style rotation only)
   run_bench "$OUT/lics_unguided" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:guided_recovery=false \
     --planner static --speeds "$SPEEDS"
@@ -171,7 +171,6 @@ if [ "$FULL" = 1 ] && [ "$RUN_LICS" = 1 ]; then
            --label "$OUT/lics_unguided=lics_unguided")
   # what noise injection buys the bare network (no escape memory, no recovery), without and with the layer:
   # the σ = 0.25 model against the σ = 0 one
-  REACTIVE=(--policy-opt lics:recovery=false --policy-opt lics:escape=false --planner static --speeds "$SPEEDS")
   run_bench "$OUT/lics_reactive_nosafety" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" \
     --safety off "${REACTIVE[@]}"
   RESULTS+=("$OUT/lics_reactive_nosafety")
