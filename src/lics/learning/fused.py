@@ -29,23 +29,38 @@ except ImportError:  # pragma: no cover
 __all__ = ["FusedError", "dropout", "has_numba", "relu_dropout", "seed", "set_threads", "warmup"]
 
 BLOCK = 4096
-_state = {"seed": 0, "calls": 0}
+_state = {"seed": 0, "stream": 0, "calls": 0, "pool": False}
 
 
 class FusedError(RuntimeError):
     """Raised only for internal inconsistencies (kernels fall back to torch rather than fail)."""
 
 
-def seed(value: int) -> None:
-    """Seeds every later mask (the trainer calls it once per epoch with ``seed * 100003 + epoch``)."""
+def seed(value: int, stream: int = 0) -> None:
+    """Seeds every later mask (the trainer calls it once per epoch with ``seed * 100003 + epoch``); ``stream``
+    gives each data-parallel process its own masks (0: the single-process stream)."""
     _state["seed"] = int(value) & 0x7FFFFFFFFFFFFFFF
+    _state["stream"] = int(stream)
     _state["calls"] = 0
 
 
 def set_threads(n: int) -> None:
     """Threads of the numba kernels (the trainer matches torch's thread count)."""
     if _nb is not None:
+        _ensure_pool()
         _nb.set_num_threads(max(1, min(int(n), _nb.config.NUMBA_NUM_THREADS)))
+
+
+def _ensure_pool() -> None:
+    # numba's OpenMP layer starts its pool with omp_set_num_threads(NUMBA_NUM_THREADS), which is also torch's
+    # thread count (one libgomp): started lazily, it would silently undo torch.set_num_threads (``lics train
+    # --threads 1`` ran on every core). Start it now and put torch's count back.
+    if _nb is None or _state["pool"]:
+        return
+    saved = torch.get_num_threads()
+    _nb.get_num_threads()  # launches the pool
+    torch.set_num_threads(saved)
+    _state["pool"] = True
 
 
 def has_numba() -> bool:
@@ -54,7 +69,8 @@ def has_numba() -> bool:
 
 def _next_key() -> int:
     _state["calls"] += 1
-    return (_state["seed"] * 0x9E3779B1 + _state["calls"] * 0x632BE5AB) & 0x7FFFFFFFFFFFFFFF
+    return (_state["seed"] * 0x9E3779B1 + _state["calls"] * 0x632BE5AB + _state["stream"] * 0x85EBCA77) \
+        & 0x7FFFFFFFFFFFFFFF
 
 
 if _nb is not None:
@@ -104,6 +120,7 @@ def _threshold(p: float) -> Tuple[int, float]:
 class _FusedDropout(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x: torch.Tensor, p: float, relu: bool) -> torch.Tensor:  # type: ignore[override]
+        _ensure_pool()
         threshold, scale = _threshold(p)
         xc = x.contiguous()
         out = torch.empty_like(xc)
@@ -156,6 +173,7 @@ def warmup(device: Optional[str] = None) -> None:
     """Compiles the kernels (numba caches them on disk; the first call in a fresh cache takes a few seconds)."""
     if _nb is None:
         return
+    _ensure_pool()
     saved = dict(_state)
     x = torch.randn(BLOCK * 2, generator=torch.Generator().manual_seed(0)).requires_grad_(True)
     relu_dropout(x, 0.2).sum().backward()
