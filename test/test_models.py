@@ -119,6 +119,20 @@ def test_fused_dropout_backward_recomputes_the_mask_and_ignores_thread_count():
     assert abs(float(np.corrcoef(m, m2)[0, 1])) < 0.02
 
 
+
+def test_starting_the_kernels_keeps_torchs_thread_count():
+    """numba's OpenMP pool starts with omp_set_num_threads(every core), which is torch's count too: started
+    lazily it made ``lics train --threads 1`` run on every core. A fresh process, so the pool is not yet up."""
+    import subprocess
+    import sys
+
+    code = ("import torch; torch.set_num_threads(1); from lics.learning import fused; fused.set_threads(1); "
+            "fused.warmup(); x = torch.randn(10000, requires_grad=True); fused.relu_dropout(x, 0.2).sum()"
+            ".backward(); print(torch.get_num_threads())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-1] == "1"
+
 # ------------------------------------------------------------------------------------------------ checkpoints --
 def _save(tmp_path, arch="transformer", name="m.pt", **cfg):
     torch.manual_seed(1)

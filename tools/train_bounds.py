@@ -10,9 +10,11 @@ host penalises every variant alike:
   step, and then waits for the slower process); their rates are added;
 - ``bf32``: the shipped step with ``torch.set_float32_matmul_precision("medium")`` (float32 matmuls on the CPU's
   AMX bf16 units through oneDNN);
-- ``batch1024``: the shipped step with four times the batch (fewer, larger operations);
-- ``data_parallel``: a synchronous data-parallel trainer, one single-threaded process per core over shared
-  memory (``lics.learning.parallel``, batch 256 split across them; gradients summed, one optimiser step).
+- ``batch1024``: the shipped step with four times the batch (fewer, larger operations).
+
+A real synchronous data-parallel trainer (one single-threaded process per core over shared memory, gradients
+summed in rank order, one optimiser step) was built and measured here at commit 774cee3 and then removed, because
+it gained only 5–10 % (``models/reproduce/train_bounds_774cee3.json``, variant ``data_parallel``).
 
     .venv/bin/python tools/train_bounds.py --rounds 3 --out build/bench/train_bounds.json
 """
@@ -28,24 +30,23 @@ from typing import Any, Dict, List
 
 import numpy as np
 
-VARIANTS = ("shipped", "independent", "bf32", "batch1024", "data_parallel")
+VARIANTS = ("shipped", "independent", "bf32", "batch1024")
 
 
-def _worker(queue, barrier, batch: int, threads: int, precision: str, processes: int) -> None:
+def _worker(queue, barrier, batch: int, threads: int, precision: str) -> None:
     import torch
 
     from lics.learning.perf import measure_training
 
     torch.set_float32_matmul_precision(precision)
-    res = measure_training(batch=batch, threads=threads, processes=processes, on_ready=barrier.wait)
+    res = measure_training(batch=batch, threads=threads, on_ready=barrier.wait)
     queue.put(res)
 
 
-def _run(ctx, n: int, batch: int, threads: int, precision: str = "highest", processes: int = 1
-         ) -> List[Dict[str, Any]]:
+def _run(ctx, n: int, batch: int, threads: int, precision: str = "highest") -> List[Dict[str, Any]]:
     queue = ctx.Queue()
     barrier = ctx.Barrier(n)
-    procs = [ctx.Process(target=_worker, args=(queue, barrier, batch, threads, precision, processes)) for _ in range(n)]
+    procs = [ctx.Process(target=_worker, args=(queue, barrier, batch, threads, precision)) for _ in range(n)]
     for p in procs:
         p.start()
     out = [queue.get(timeout=600) for _ in procs]
@@ -66,7 +67,6 @@ def measure(rounds: int) -> Dict[str, Any]:
         rates["independent"].append(sum(r["train_samples_per_s"] for r in _run(ctx, cores, 128, 1)))
         rates["bf32"].append(_run(ctx, 1, 256, cores, "medium")[0]["train_samples_per_s"])
         rates["batch1024"].append(_run(ctx, 1, 1024, cores)[0]["train_samples_per_s"])
-        rates["data_parallel"].append(_run(ctx, 1, 256, cores, processes=cores)[0]["train_samples_per_s"])
         loads.append(round(os.getloadavg()[0], 2))
     out: Dict[str, Any] = {"target_samples_per_s": 3000, "rounds": rounds, "cores": cores, "loadavg_1min": loads}
     for v, xs in rates.items():

@@ -14,7 +14,7 @@ import torch
 
 from lics.data.reader import DemoDataset
 
-__all__ = ["DatasetError", "TensorData", "batches", "shard_bounds", "synthetic_dataset"]
+__all__ = ["DatasetError", "TensorData", "batches", "synthetic_dataset"]
 
 
 class DatasetError(ValueError):
@@ -53,25 +53,15 @@ class TensorData:
                    torch.from_numpy(np.ascontiguousarray(targets)).to(device))
 
 
-def shard_bounds(size: int, rank: int, world: int) -> Tuple[int, int]:
-    """Rows ``[start, stop)`` of a batch of ``size`` that process ``rank`` of ``world`` takes (sizes differ by at
-    most one; a shard may be empty)."""
-    return size * rank // world, size * (rank + 1) // world
-
-
 def batches(data: TensorData, batch: int, shuffle: bool, generator: Optional[torch.Generator] = None,
-            drop_last: bool = False, shard: Tuple[int, int] = (0, 1)
-            ) -> Iterator[Tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
-    """Yields ``(scan (b, H) float32, goal (b, 2), target (b, 2))`` batches; with ``shard=(rank, world)`` only
-    that process's rows of each batch (:func:`shard_bounds`), the same batches in every process given the same
-    ``generator`` seed."""
+            drop_last: bool = False) -> Iterator[Tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+    """Yields ``(scan (b, H) float32, goal (b, 2), target (b, 2))`` batches."""
     n = len(data)
     order = torch.randperm(n, generator=generator) if shuffle else torch.arange(n)
     order = order.to(data.scans.device)
     stop = n - (n % batch) if drop_last and n >= batch else n
     for i in range(0, stop, batch):
-        a, b = shard_bounds(min(batch, n - i), shard[0], shard[1])
-        idx = order[i + a:i + b]
+        idx = order[i:i + batch]
         yield (data.scans.index_select(0, idx).float(), data.goals.index_select(0, idx),
                data.targets.index_select(0, idx))
 

@@ -29,18 +29,16 @@ except ImportError:  # pragma: no cover
 __all__ = ["FusedError", "dropout", "has_numba", "relu_dropout", "seed", "set_threads", "warmup"]
 
 BLOCK = 4096
-_state = {"seed": 0, "stream": 0, "calls": 0, "pool": False}
+_state = {"seed": 0, "calls": 0, "pool": False}
 
 
 class FusedError(RuntimeError):
     """Raised only for internal inconsistencies (kernels fall back to torch rather than fail)."""
 
 
-def seed(value: int, stream: int = 0) -> None:
-    """Seeds every later mask (the trainer calls it once per epoch with ``seed * 100003 + epoch``); ``stream``
-    gives each data-parallel process its own masks (0: the single-process stream)."""
+def seed(value: int) -> None:
+    """Seeds every later mask (the trainer calls it once per epoch with ``seed * 100003 + epoch``)."""
     _state["seed"] = int(value) & 0x7FFFFFFFFFFFFFFF
-    _state["stream"] = int(stream)
     _state["calls"] = 0
 
 
@@ -69,8 +67,7 @@ def has_numba() -> bool:
 
 def _next_key() -> int:
     _state["calls"] += 1
-    return (_state["seed"] * 0x9E3779B1 + _state["calls"] * 0x632BE5AB + _state["stream"] * 0x85EBCA77) \
-        & 0x7FFFFFFFFFFFFFFF
+    return (_state["seed"] * 0x9E3779B1 + _state["calls"] * 0x632BE5AB) & 0x7FFFFFFFFFFFFFFF
 
 
 if _nb is not None:

@@ -102,62 +102,42 @@ def _act_latency(model, runner, calls: int) -> float:
 
 
 def measure_training(quick: bool = False, batch: int = 256, threads: Optional[int] = None,
-                     processes: Optional[int] = None, on_ready: Optional[Callable[[], None]] = None
-                     ) -> Dict[str, Any]:
-    """Training throughput the way ``lics train`` runs (see the module docstring): ``threads`` cores (default
-    every core) as ``processes`` data-parallel single-threaded processes (default one per core; 1: one process
-    on ``threads`` threads); ``on_ready`` is called after the warm-up steps, just before the timed rounds
-    (``tools/train_bounds.py`` starts concurrent measurements together with it)."""
+                     on_ready: Optional[Callable[[], None]] = None) -> Dict[str, Any]:
+    """Training throughput (see the module docstring) on ``threads`` threads (default every core);
+    ``on_ready`` is called after the warm-up steps, just before the timed rounds (``tools/train_bounds.py``
+    starts concurrent measurements together with it)."""
     from lics.learning import fused
     from lics.learning.dataset import TensorData, batches, synthetic_dataset
     from lics.learning.models import ModelConfig, build_model
-    from lics.learning.parallel import DataParallel
     from lics.learning.train import TrainConfig, make_optimizer, train_step
 
-    cores = threads or os.cpu_count() or 1
-    world = processes or cores
     saved_threads = torch.get_num_threads()
-    torch.set_num_threads(1 if world > 1 else cores)
-    fused.set_threads(torch.get_num_threads())
-    dp = None
+    torch.set_num_threads(threads or os.cpu_count() or 1)
     try:
-        rounds, per_round = (2, 3) if quick else (5, 6)
+        rounds, per_round = (2, 3) if quick else (3, 6)
         ds = synthetic_dataset(batch * (rounds * per_round + 2))
         data = TensorData.from_dataset(ds, ds.action_scale())
         torch.manual_seed(0)
         model = build_model(ModelConfig()).train()
         opt = make_optimizer(model, TrainConfig())
+        fused.set_threads(torch.get_num_threads())
         fused.warmup()
         fused.seed(0)
-        if world > 1:
-            dp = DataParallel(model, data, world, batch)
-            dp.start_epoch(0, 0, 0, drop_last=True)
-        it = batches(data, batch, shuffle=True, generator=torch.Generator().manual_seed(0), drop_last=True,
-                     shard=(0, world))
-
-        def step() -> None:
-            if dp is not None:
-                dp.step(model, opt, *next(it), batch, 1e-3, 1.0)
-            else:
-                train_step(model, opt, *next(it), 1e-3, 1.0)
-
-        for _ in range(2):  # warm-up steps (the helpers' start-up included)
-            step()
+        it = batches(data, batch, shuffle=True, generator=torch.Generator().manual_seed(0), drop_last=True)
+        for _ in range(2):  # warm-up steps
+            train_step(model, opt, *next(it), 1e-3, 1.0)
         if on_ready is not None:
             on_ready()
         rates = []
         for _ in range(rounds):
             t0 = time.perf_counter()
             for _ in range(per_round):
-                step()
+                train_step(model, opt, *next(it), 1e-3, 1.0)
             rates.append(per_round * batch / (time.perf_counter() - t0))
         return {"train_samples_per_s": round(float(np.median(rates)), 1),
                 "train_samples_per_s_best": round(float(max(rates)), 1), "train_batch": batch,
-                "train_processes": world, "train_threads_per_process": torch.get_num_threads(),
-                "train_loadavg_1min": round(os.getloadavg()[0], 2)}
+                "train_threads": torch.get_num_threads(), "train_loadavg_1min": round(os.getloadavg()[0], 2)}
     finally:
-        if dp is not None:
-            dp.close()
         torch.set_num_threads(saved_threads)
 
 
