@@ -209,6 +209,26 @@ def test_a_reversal_into_a_return_the_laser_saw_a_moment_ago_is_blocked():
     assert not rec.reverse_blocked(-0.3, 0.0, turned)  # ... but memory_time does (odometry drifts)
 
 
+def test_a_blocked_reversal_keeps_its_turn_when_turning_in_place_is_free():
+    """A policy that turns with a slight backward creep, next to a post behind it: the reversal is taken out
+    but the turn is kept (stopping both trapped a robot in world 254: stopped, it stalled, the recovery turned it
+    away, the policy turned it back); when the turn sweeps into the post as well, it stops."""
+    from lics.experts.escape import StallConfig, StallRecovery
+
+    ang = np.linspace(-2.35619, 2.35619, 720)
+    turned = Pose2D(0.0, 0.0, math.pi)
+    for dist, expect in ((0.4, (0.0, 1.0)), (0.3, (0.0, 0.0))):
+        rec = StallRecovery(StallConfig())
+        post = np.full(720, np.inf)
+        post[np.abs(ang) < 0.1] = dist
+        rec.filter(0.5, 0.0, Scan(post), 0.5, 0.0, 0.0, Pose2D(0.0, 0.0, 0.0))
+        rec.filter(0.5, 0.0, Scan(np.full(720, np.inf)), 0.5, 0.05, 0.0, turned)  # the post is behind now
+        assert rec.reverse_blocked(-0.3, 1.0, turned)
+        assert rec.blind_safe(-0.3, 1.0, turned) == expect
+        assert rec.blind_safe(0.3, 1.0, turned) == (0.3, 1.0)  # forward: the scan's business, not the memory's
+    assert rec.blind_safe(-0.3, 1.0, None) == (-0.3, 1.0)  # no pose: nothing remembered
+
+
 def test_the_memory_stands_for_the_hidden_part_of_what_the_laser_saw():
     """Only an obstacle's near face is seen: behind it, along each ray, the memory keeps two more points
     (hidden_depth / 2 and hidden_depth farther), so a post whose seen face clears the footprint but whose body
@@ -265,6 +285,37 @@ def test_a_guided_recovery_backs_out_of_a_pocket_along_the_way_out():
                          guide=(guide if not r2.config.guided else (lambda: None))) for k in range(30)]
         assert r2.guided_recoveries == 0
         assert next(o for o in out if o[2])[:2] == (-r2.config.backup_speed, 0.0)
+
+
+def test_a_second_stall_in_the_same_trap_chains_primitives_along_the_way_out():
+    """The policy undid the first recovery (drove back into the pocket): the next recovery there does not hand
+    back after one primitive but chains them toward the way out, for up to chain_time."""
+    from lics.experts.escape import StallConfig, StallRecovery
+
+    ang = np.linspace(-2.35619, 2.35619, 720)
+    c, sn = np.cos(ang), np.sin(ang)
+    with np.errstate(divide="ignore", invalid="ignore"):  # the pocket of the test above
+        r = np.minimum(np.where(np.abs(sn) > 1e-6, 0.30 / np.abs(sn), np.inf),
+                       np.where(c > 1e-6, (0.40 - 0.055) / c, np.inf))
+    scan, pose = Scan(r), Pose2D(0.0, 0.0, 0.0)
+    way_out = np.stack([np.linspace(0.0, -3.0, 31), np.zeros(31)], 1)
+    cfg = StallConfig()
+    rec = StallRecovery(cfg)
+    flags = [rec.filter(0.0, 0.0, scan, 0.0, 0.05 * k, 0.0, pose, guide=lambda: way_out)[2] for k in range(200)]
+    runs, n = [], 0  # lengths of the recoveries, s (the robot is held in place here: it never gets out)
+    for f in flags + [False]:
+        if f:
+            n += 1
+        elif n:
+            runs.append(0.05 * n)
+            n = 0
+    assert runs[0] <= cfg.recover_time + 1e-9  # the first one: one primitive, then the policy's turn
+    assert cfg.recover_time + 0.1 < runs[1] <= cfg.chain_time + 1e-9  # the second one, in the same place
+    assert rec.chained_recoveries >= 1
+    # elsewhere (or much later) a stall is a first one again
+    rec2 = StallRecovery(StallConfig(repeat_radius=0.0))
+    flags = [rec2.filter(0.0, 0.0, scan, 0.0, 0.05 * k, 0.0, pose, guide=lambda: way_out)[2] for k in range(200)]
+    assert rec2.chained_recoveries == 0 and sum(flags) * 0.05 <= 5 * cfg.recover_time
 
 
 def test_a_guided_recovery_gives_up_to_the_unguided_one_when_nothing_gets_nearer():

@@ -224,6 +224,10 @@ class StallConfig:
             ``heading_weight`` × the bearing error, m/rad) — backing out of a pocket the way it came in, for
             instance; when none gets nearer (wedged), the free primitive that ends with the most room around the
             footprint; without a path, or when nothing is free, the unguided rotation above.
+        repeat_radius, repeat_window, chain_time: a guided recovery that starts within ``repeat_radius`` of
+            where the previous one started, less than ``repeat_window`` after it ended, means the policy drove
+            back into the same trap (it undid the primitive): this recovery chains primitives toward the same
+            path — a new one each time one ends, while one still gets nearer — for up to ``chain_time`` (m, s, s).
     """
 
     stall_time: float = 1.0  # s
@@ -247,6 +251,9 @@ class StallConfig:
     guided_min_time: float = 0.4  # s
     carrot_distance: float = 1.0  # m
     heading_weight: float = 0.3  # m/rad
+    repeat_radius: float = 0.3  # m
+    repeat_window: float = 10.0  # s
+    chain_time: float = 4.0  # s
 
 
 class StallRecovery:
@@ -277,6 +284,9 @@ class StallRecovery:
         self._cmd = (0.0, 0.0)
         self.recoveries = 0
         self.guided_recoveries = 0
+        self.chained_recoveries = 0
+        self._last_start: Optional[Tuple[float, float]] = None  # where the latest recovery started (odom)
+        self._chain: Optional[Tuple[np.ndarray, float]] = None  # (way out, deadline) of a chained recovery
         self._cells: Dict[int, float] = {}  # odom grid cell of a return (packed key) -> when last seen
         self._stores = 0
         self._recall: Optional[Tuple[np.ndarray, np.ndarray]] = None  # cached cell centres and stamps
@@ -377,6 +387,18 @@ class StallRecovery:
             return False
         return time_to_collision(self._recalled(pose), v, w, self.blind_footprint) < self.footprint.horizon
 
+    def blind_safe(self, v: float, w: float, pose: Any) -> Tuple[float, float]:
+        """``(v, w)`` with a :meth:`reverse_blocked` reversal taken out: the turn alone when turning in place
+        sweeps into no remembered return either, else a stop. (Stopping the turn too, as before, trapped a robot
+        whose policy turned with a slight backward creep: stopped, it stalled, the recovery turned it away, the
+        policy turned it back, round and round.)"""
+        if not self.reverse_blocked(v, w, pose):
+            return v, w
+        if w != 0.0 and time_to_collision(self._recalled(pose), 0.0, w, self.blind_footprint) \
+                >= self.footprint.horizon:
+            return 0.0, w
+        return 0.0, 0.0
+
     def filter(self, v: float, w: float, scan: Scan, measured_v: float, now: float,
                measured_w: float = 0.0, pose: Any = None,
                guide: Optional[Callable[[], Optional[np.ndarray]]] = None) -> Tuple[float, float, bool]:
@@ -391,6 +413,10 @@ class StallRecovery:
             self._remember(scan, pose, now)
         if now < self._until:
             return self._cmd[0], self._cmd[1], True
+        if self._chain is not None:
+            if self._next_link(scan, pose, now):
+                return self._cmd[0], self._cmd[1], True
+            self._anchor = None  # the policy's turn again: a fresh second before the next stall
         # standing still: the robot does not move (whatever was commanded) and does not turn; with a pose, judged
         # on where it got to (a policy that dithers, nudging forward and back, goes nowhere either)
         if pose is not None:
@@ -426,10 +452,18 @@ class StallRecovery:
         path = guide() if (guide is not None and cfg.guided and pose is not None) else None
         chosen = self._guided(pts, mem, pose, path) if path is not None else None
         until = now + cfg.recover_time
+        repeat = (self._last_start is not None and pose is not None and now - self._until < cfg.repeat_window
+                  and math.hypot(float(pose.x) - self._last_start[0], float(pose.y) - self._last_start[1])
+                  < cfg.repeat_radius)
+        if pose is not None:
+            self._last_start = (float(pose.x), float(pose.y))
         if chosen is not None:
             self._cmd = chosen[:2]
             until = now + chosen[2]
             self.guided_recoveries += 1
+            if repeat:
+                self._chain = (np.asarray(path, dtype=np.float64).reshape(-1, 2), now + cfg.chain_time)
+                self.chained_recoveries += 1
         else:
             for turn in (first, -first):
                 if self._free(pts, mem, 0.0, turn, horizon):
@@ -444,10 +478,24 @@ class StallRecovery:
         return self._cmd[0], self._cmd[1], True
 
 
-    def _guided(self, pts: np.ndarray, mem: np.ndarray, pose: Any,
-                path: np.ndarray) -> Optional[Tuple[float, float, float]]:
-        """The free primitive that ends nearest the path's carrot, ``(v, w, duration)``; None when none gets
-        nearer."""
+    def _next_link(self, scan: Scan, pose: Any, now: float) -> bool:
+        """Starts the next primitive of a chained recovery (False, and the chain ends, when its time is up or no
+        primitive gets nearer the way out)."""
+        path, deadline = self._chain
+        chosen = None
+        if pose is not None and now < deadline - self.config.guided_min_time:
+            chosen = self._guided(scan.points_base(max_range=3.0), self._recalled(pose), pose, path, unwedge=False)
+        if chosen is None:
+            self._chain = None
+            return False
+        self._cmd = chosen[:2]
+        self._until = now + min(chosen[2], deadline - now)
+        return True
+
+    def _guided(self, pts: np.ndarray, mem: np.ndarray, pose: Any, path: np.ndarray,
+                unwedge: bool = True) -> Optional[Tuple[float, float, float]]:
+        """The free primitive that ends nearest the path's carrot, ``(v, w, duration)``; when none gets nearer,
+        the one with the most room (``unwedge``) or None."""
         cfg = self.config
         path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
         if len(path) < 2 or not np.all(np.isfinite(path)):
@@ -474,7 +522,7 @@ class StallRecovery:
                     best, best_cost = (float(v), w, float(t)), c
             if best is not None:
                 break
-        if best is None:  # wedged (nothing gets nearer): the free primitive that ends farthest from everything
+        if best is None and unwedge:  # wedged (nothing gets nearer): the free primitive with the most room
             best = self._unwedge(pts, mem, duration)
         return best
 

@@ -172,8 +172,8 @@ class LicsPolicy:
                                                          guide=way_out)
             if self.escape is not None and self.recovery.recoveries > before and not asked:
                 self.escape.stuck(now)  # as FSMT reports its recoveries: guide from now on
-            if self.recovery.reverse_blocked(v, w, obs.pose):
-                v, w = 0.0, 0.0  # a reversal into something the laser saw a moment ago but cannot see now
+            # a reversal into something the laser saw a moment ago but cannot see now: turn in place, or stop
+            v, w = self.recovery.blind_safe(v, w, obs.pose)
             action = self._clip(v, w)
         return action
 
