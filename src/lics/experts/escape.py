@@ -261,7 +261,8 @@ class StallRecovery:
     right" in front of an obstacle can command (0, 0), or dither, for ever. After ``stall_time`` without getting
     anywhere it drives one recovery of up to ``recover_time``, then hands back to the policy. Given a way out
     (``guide``: the escape memory's A* path), the recovery is the free motion primitive that gets nearest it (see
-    :class:`StallConfig`); otherwise it rotates in place toward the more open side (the other way when the
+    :class:`StallConfig`), and a second stall in the same trap chains such primitives; otherwise it rotates in
+    place toward the more open side (the other way when the
     footprint cannot turn that way, checked with the safety layer's exact swept rectangle ``footprint``; backs up
     when it can turn neither way). Every check also covers what the laser saw behind the robot (``memory_*``).
 
