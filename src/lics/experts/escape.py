@@ -262,9 +262,9 @@ class StallRecovery:
     anywhere it drives one recovery of up to ``recover_time``, then hands back to the policy. Given a way out
     (``guide``: the escape memory's A* path), the recovery is the free motion primitive that gets nearest it (see
     :class:`StallConfig`), and a second stall in the same trap chains such primitives; otherwise it rotates in
-    place toward the more open side (the other way when the
-    footprint cannot turn that way, checked with the safety layer's exact swept rectangle ``footprint``; backs up
-    when it can turn neither way). Every check also covers what the laser saw behind the robot (``memory_*``).
+    place toward the more open side (the other way when the footprint cannot turn that way, checked with the
+    safety layer's exact swept rectangle ``footprint``; backs up when it can turn neither way). Every check also
+    covers what the laser saw behind the robot (``memory_*``).
 
     A stall is judged on what the robot does, not only on what the policy says: a command that is not executed
     (a safety layer downstream holds the robot in front of a gap the network keeps driving at) leaves the
