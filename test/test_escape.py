@@ -318,6 +318,43 @@ def test_a_second_stall_in_the_same_trap_chains_primitives_along_the_way_out():
     assert rec2.chained_recoveries == 0 and sum(flags) * 0.05 <= 5 * cfg.recover_time
 
 
+def test_circling_at_speed_starts_a_chained_recovery_but_one_detour_does_not():
+    """A robot that keeps driving round a loop (no stall ever fires; generated world 2: the network turned away
+    from the gap the way out leads through, lap after lap) gets a chained recovery at its second return; a
+    robot that drives out of a dead end and back once, to try elsewhere, does not."""
+    from lics.experts.escape import StallConfig, StallRecovery
+
+    empty = Scan(np.full(720, np.inf))
+    way_out = np.stack([np.linspace(0.0, 5.0, 51), np.zeros(51)], 1)
+    cfg = StallConfig()
+    rec = StallRecovery(cfg)
+    radius, speed = 1.3, 1.0  # an 8.2 m lap in 8.2 s
+    started = None
+    for k in range(int(30.0 / 0.05)):
+        t = 0.05 * k
+        th = speed * t / radius
+        pose = Pose2D(radius * math.cos(th), radius * math.sin(th), th + math.pi / 2)
+        if rec.filter(speed, speed / radius, empty, speed, t, speed / radius, pose, guide=lambda: way_out)[2]:
+            started = t
+            break
+    lap = 2 * math.pi * radius / speed
+    assert started is not None and 2 * lap - 0.5 < started < 2 * lap + 1.0  # at the second return
+    assert rec.loops == 1 and rec.chained_recoveries == 1
+
+    rec = StallRecovery(cfg)
+    flags = []
+    for k in range(int(12.0 / 0.05)):  # 4 m out along +y, turn round in place, 4 m back, and on past the start
+        t = 0.05 * k
+        if t < 4.0:
+            pose = Pose2D(0.0, t, math.pi / 2)
+        elif t < 5.5:
+            pose = Pose2D(0.0, 4.0, math.pi / 2 + (t - 4.0) * math.pi / 1.5)
+        else:
+            pose = Pose2D(0.0, 4.0 - (t - 5.5), -math.pi / 2)
+        flags.append(rec.filter(1.0, 0.0, empty, 1.0, t, 0.0, pose, guide=lambda: way_out)[2])
+    assert rec.loops == 0 and not any(flags)
+
+
 def test_a_guided_recovery_gives_up_to_the_unguided_one_when_nothing_gets_nearer():
     """Walls all round, inside every primitive's sweep: nothing gets nearer the way out, so the recovery is the
     unguided one (which here can only wait)."""

@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Iterator, Optional, Tuple
+from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple
 
 import numpy as np
 
@@ -228,6 +228,10 @@ class StallConfig:
             where the previous one started, less than ``repeat_window`` after it ended, means the policy drove
             back into the same trap (it undid the primitive): this recovery chains primitives toward the same
             path — a new one each time one ends, while one still gets nearer — for up to ``chain_time`` (m, s, s).
+        loop_radius, loop_travel, loop_window: back within ``loop_radius`` of where it was, after driving more
+            than ``loop_travel`` since — twice within ``loop_window`` (once is a detour) — the robot is circling
+            (at speed, so no stall fires: the network keeps turning away from the gap the way out leads
+            through): a chained recovery starts there as if the policy had stalled twice (m, m, s).
     """
 
     stall_time: float = 1.0  # s
@@ -254,6 +258,9 @@ class StallConfig:
     repeat_radius: float = 0.3  # m
     repeat_window: float = 10.0  # s
     chain_time: float = 4.0  # s
+    loop_radius: float = 0.4  # m
+    loop_travel: float = 6.0  # m
+    loop_window: float = 30.0  # s
 
 
 class StallRecovery:
@@ -288,6 +295,9 @@ class StallRecovery:
         self.chained_recoveries = 0
         self._last_start: Optional[Tuple[float, float]] = None  # where the latest recovery started (odom)
         self._chain: Optional[Tuple[np.ndarray, float]] = None  # (way out, deadline) of a chained recovery
+        self.loops = 0
+        self._track: List[Tuple[float, float, float, float]] = []  # (t, x, y, distance driven) every 0.25 s
+        self._closures: List[float] = []  # when the track came back on itself
         self._cells: Dict[int, float] = {}  # odom grid cell of a return (packed key) -> when last seen
         self._stores = 0
         self._recall: Optional[Tuple[np.ndarray, np.ndarray]] = None  # cached cell centres and stamps
@@ -418,9 +428,12 @@ class StallRecovery:
             if self._next_link(scan, pose, now):
                 return self._cmd[0], self._cmd[1], True
             self._anchor = None  # the policy's turn again: a fresh second before the next stall
+        looped = pose is not None and self._looped(float(pose.x), float(pose.y), now)
         # standing still: the robot does not move (whatever was commanded) and does not turn; with a pose, judged
         # on where it got to (a policy that dithers, nudging forward and back, goes nowhere either)
-        if pose is not None:
+        if looped:
+            self.loops += 1
+        elif pose is not None:
             x, y, yaw = float(pose.x), float(pose.y), float(pose.yaw)
             a = self._anchor
             if a is None or math.hypot(x - a[0], y - a[1]) >= cfg.stall_speed * cfg.stall_time \
@@ -453,9 +466,10 @@ class StallRecovery:
         path = guide() if (guide is not None and cfg.guided and pose is not None) else None
         chosen = self._guided(pts, mem, pose, path) if path is not None else None
         until = now + cfg.recover_time
-        repeat = (self._last_start is not None and pose is not None and now - self._until < cfg.repeat_window
-                  and math.hypot(float(pose.x) - self._last_start[0], float(pose.y) - self._last_start[1])
-                  < cfg.repeat_radius)
+        repeat = looped or (self._last_start is not None and pose is not None
+                            and now - self._until < cfg.repeat_window
+                            and math.hypot(float(pose.x) - self._last_start[0], float(pose.y) - self._last_start[1])
+                            < cfg.repeat_radius)
         if pose is not None:
             self._last_start = (float(pose.x), float(pose.y))
         if chosen is not None:
@@ -478,6 +492,31 @@ class StallRecovery:
         self.recoveries += 1
         return self._cmd[0], self._cmd[1], True
 
+
+    def _looped(self, x: float, y: float, now: float) -> bool:
+        """Tracks the robot's path (a point every 0.25 s over ``loop_window``); True when, for the second time
+        within ``loop_window``, it is back near a point it left more than ``loop_travel`` of driving ago (the track
+        starts afresh at each such return)."""
+        cfg = self.config
+        tr = self._track
+        if tr and now - tr[-1][0] < 0.25:
+            return False
+        run = tr[-1][3] + math.hypot(x - tr[-1][1], y - tr[-1][2]) if tr else 0.0
+        while tr and now - tr[0][0] > cfg.loop_window:
+            tr.pop(0)
+        tr.append((now, x, y, run))
+        for _t0, x0, y0, run0 in tr[:-1]:
+            if run - run0 <= cfg.loop_travel:
+                break  # the rest were left more recently still
+            if math.hypot(x - x0, y - y0) < cfg.loop_radius:
+                self._track = [tr[-1]]
+                # once is a detour (out of a dead end and back to try elsewhere); twice in the window is a cycle
+                self._closures = [t for t in self._closures if now - t <= cfg.loop_window] + [now]
+                if len(self._closures) >= 2:
+                    self._closures = []
+                    return True
+                return False
+        return False
 
     def _next_link(self, scan: Scan, pose: Any, now: float) -> bool:
         """Starts the next primitive of a chained recovery (False, and the chain ends, when its time is up or no
