@@ -123,6 +123,15 @@ def test_generation_is_deterministic_and_follows_the_barn_method(tmp_path):
         assert 9.9 < w.optimal_path_length() < 20.0
 
 
+def test_a_seed_whose_first_parameters_give_no_world_draws_new_ones():
+    """Seed 158 draws fill 0.295 with 2 smoothing steps, which gave no traversable world in 2,000 fills: a
+    benchmark over generated worlds 100-199 stopped there. Now the parameters are drawn again."""
+    w = W.generate_world(158)
+    assert len(w.path_cells) > 0 and np.array_equal(W.generate_world(158).cylinders, w.cylinders)
+    rng = np.random.default_rng(158)
+    assert rng.uniform(0.15, 0.30) > 0.29 and rng.integers(2, 5) == 2  # the draw that failed
+
+
 def test_generate_worlds_writes_seed_plus_index(tmp_path):
     written = generate_worlds(tmp_path, 3, seed=5)
     assert [os.path.basename(p) for p in written] == ["world_0.world", "world_1.world", "world_2.world"]

@@ -882,6 +882,9 @@ def _generate_once(
     return grid, cells
 
 
+PARAM_DRAWS = 4  # parameter draws of generate_world before it gives up
+
+
 def generate_world(seed: int, config: Optional[GeneratorConfig] = None, index: Optional[int] = None) -> World:
     """Generates a BARN-style world, deterministically from ``seed``.
 
@@ -902,10 +905,14 @@ def generate_world(seed: int, config: Optional[GeneratorConfig] = None, index: O
     except (TypeError, ValueError) as exc:
         raise WorldError("world seed %r must be a non-negative integer (%s)" % (seed, exc)) from None
     # As BARN: the parameters are drawn first and kept; only the random fill is redrawn until a path exists
-    # (BARN generated an equal number of *accepted* worlds per parameter set).
-    fill = float(rng.uniform(cfg.fill_min, cfg.fill_max))
-    smooth = int(rng.integers(cfg.smooth_min, cfg.smooth_max + 1))
-    for _ in range(cfg.max_tries):
+    # (BARN generated an equal number of *accepted* worlds per parameter set). A draw in the densest corner
+    # (fill near 0.30 with 2 smoothing steps; about 1 seed in 100) may give none in max_tries fills: then the
+    # parameters are drawn again, up to PARAM_DRAWS times (a seed that succeeds within its first max_tries
+    # gives the same world as before this fallback existed).
+    for tries in range(cfg.max_tries * PARAM_DRAWS):
+        if tries % cfg.max_tries == 0:
+            fill = float(rng.uniform(cfg.fill_min, cfg.fill_max))
+            smooth = int(rng.integers(cfg.smooth_min, cfg.smooth_max + 1))
         out = _generate_once(rng, cfg, fill, smooth)
         if out is None:
             continue
@@ -920,7 +927,8 @@ def generate_world(seed: int, config: Optional[GeneratorConfig] = None, index: O
             index=index,
             name="world_%d" % index if index is not None else "generated_seed%d" % int(seed),
         )
-    raise WorldError("seed %d: no traversable world in %d tries (config %s)" % (seed, cfg.max_tries, cfg))
+    raise WorldError("seed %d: no traversable world in %d tries of each of %d parameter draws (config %s)"
+                     % (seed, cfg.max_tries, PARAM_DRAWS, cfg))
 
 
 def generate_worlds(folder: PathLike, count: int, seed: int = 0, start_index: int = 0, gz: bool = False) -> List[str]:
