@@ -5,9 +5,9 @@ dropout, gradient clipping, synthetic data) in fresh processes, the set repeated
 host penalises every variant alike:
 
 - ``shipped``: what ``lics train`` does, one process, every core, batch 256;
-- ``independent``: two single-threaded processes started together, batch 128 each, that never exchange a
-  gradient: an upper bound for any data-parallel trainer on two cores (a real one must also synchronise every
-  step, and then waits for the slower process); their rates are added;
+- ``independent``: one single-threaded process per core (two here) started together, batch 128 each, that
+  never exchange a gradient: an upper bound for any data-parallel trainer on these cores (a real one must
+  also synchronise every step, and then waits for the slower process); their rates are added;
 - ``bf32``: the shipped step with ``torch.set_float32_matmul_precision("medium")`` (float32 matmuls on the CPU's
   AMX bf16 units through oneDNN);
 - ``batch1024``: the shipped step with four times the batch (fewer, larger operations).

@@ -391,22 +391,28 @@ class StallRecovery:
                 if not (v == 0.0 and abs(float(w)) < 1e-9):
                     yield v, float(w)
 
+    def _blocking(self, v: float, w: float, pose: Any) -> Optional[np.ndarray]:
+        """The recalled returns (:meth:`_recalled`) when backing up with ``(v < 0, w)`` sweeps into one of them
+        within the safety horizon; None when it does not (or is no reversal)."""
+        if v >= 0.0 or pose is None or self._fov is None:
+            return None
+        mem = self._recalled(pose)
+        return mem if time_to_collision(mem, v, w, self.blind_footprint) < self.footprint.horizon else None
+
     def reverse_blocked(self, v: float, w: float, pose: Any) -> bool:
         """Whether backing up with ``(v < 0, w)`` sweeps into a remembered return within the safety horizon (the
         laser does not see behind the robot, so neither does the safety layer; the memory has seen it)."""
-        if v >= 0.0 or pose is None or self._fov is None:
-            return False
-        return time_to_collision(self._recalled(pose), v, w, self.blind_footprint) < self.footprint.horizon
+        return self._blocking(v, w, pose) is not None
 
     def blind_safe(self, v: float, w: float, pose: Any) -> Tuple[float, float]:
         """``(v, w)`` with a :meth:`reverse_blocked` reversal taken out: the turn alone when turning in place
         sweeps into no remembered return either, else a stop. (Stopping the turn too, as before, trapped a robot
         whose policy turned with a slight backward creep: stopped, it stalled, the recovery turned it away, the
         policy turned it back, round and round.)"""
-        if not self.reverse_blocked(v, w, pose):
+        mem = self._blocking(v, w, pose)
+        if mem is None:
             return v, w
-        if w != 0.0 and time_to_collision(self._recalled(pose), 0.0, w, self.blind_footprint) \
-                >= self.footprint.horizon:
+        if w != 0.0 and time_to_collision(mem, 0.0, w, self.blind_footprint) >= self.footprint.horizon:
             return 0.0, w
         return 0.0, 0.0
 

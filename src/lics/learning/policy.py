@@ -56,12 +56,13 @@ class LicsPolicy:
             ``guided_recovery``; unguided: rotate in place the way the footprint can turn, toward the more open
             side if both are free, else back up if that is free), then the network again; each recovery is also
             a stuck event of the escape memory, which then guides at once, as FSMT's recoveries make it do. The
-            network's own reversals are refused where they would sweep into what the laser saw behind the
-            robot (it is blind there).
+            network's own reversals are dropped where they would sweep into what the laser saw behind the
+            robot (it is blind there), keeping their turn when turning in place is free.
         guided_recovery: with the escape memory, a recovery asks it for the way out at once (A* on the memory
             costmap) and drives the free motion primitive (in place or backing up first, forward only when
             neither helps) that ends nearest that path 1 m ahead; when nothing gets nearer, the one that leaves
-            the most room; the unguided rotation when there is no path.
+            the most room; the unguided rotation when there is no path. A second stall in the same trap, or
+            circling at speed, chains such primitives for up to 4 s (see :class:`StallConfig`).
         background_replan: the escape memory searches in a worker thread (``lics_node`` sets it: the control
             step never waits for an A* search); off in simulation, where it must be deterministic.
     """
