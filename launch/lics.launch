@@ -10,7 +10,7 @@
   <arg name="use_safety" default="true" doc="route commands through the safety nodelet"/>
   <arg name="plan_topic" default="/move_base/GlobalPlanner/plan"/>
   <arg name="use_move_base" default="false" doc="a real move_base provides the plan and the action"/>
-  <arg name="planner" default="astar" doc="astar | static (our planner node, when use_move_base is false)"/>
+  <arg name="planner" default="astar" doc="astar | reference | straight (our planner node, when use_move_base is false)"/>
   <arg name="send_goal" default="false" doc="lics_node sends the BARN goal (0, 10) in odom itself"/>
   <arg name="cmd_topic" default="" doc="override of lics_node's output topic (recording: /lics/expert_cmd)"/>
   <arg name="lics_params" default="$(find lics)/config/lics_node.yaml"/>

@@ -99,7 +99,7 @@ def test_bench_is_identical_whatever_the_worker_count_and_writes_its_outputs(tmp
     assert doc["command"] == "lics bench ..." and len(doc["trials"]) == 2 and len(doc["aggregates"]) == 1
     assert {"policy", "planner", "max_v", "world_idx", "trial", "seed", "success", "time"} <= set(doc["trials"][0])
     lines = open(paths["out"]).read().splitlines()
-    assert lines[0].startswith("# policy=fsmt planner=static max_v=1.6")
+    assert lines[0].startswith("# policy=fsmt planner=reference max_v=1.6")
     assert [len(x.split()) for x in lines[1:]] == [6, 6]  # world_idx success collided timeout time nav_metric
     summary = open(paths["summary"]).read()
     assert "| fsmt |" in summary and "1.6 m/s" in summary

@@ -181,10 +181,10 @@ def test_goal_policy_gets_the_nodes_lookahead():
 
 
 def test_planner_falls_back_when_the_requested_one_cannot_be_built():
-    planner, warning = build_planner(PlannerNodeConfig(planner="static"))
-    assert planner.name == "static" and warning == ""
+    planner, warning = build_planner(PlannerNodeConfig(planner="straight"))
+    assert planner.name == "straight" and warning == ""
     planner, warning = build_planner(PlannerNodeConfig(planner="astar", planner_options={"no_such_option": 1}))
-    assert planner.name == "static" and "astar" in warning
+    assert planner.name == "straight" and "astar" in warning
 
 
 def test_judge_applies_the_barn_protocol():

@@ -67,7 +67,7 @@ class BenchConfig:
         worlds: BARN world folder; None = generate the split's worlds into ``generated_dir``.
         split: world split (``test50``, ``train``, ``all``, ``0-9``, ``3,5,7``).
         policies: policy names (:func:`lics.policies.make_policy`).
-        planners: global planner names (``static``, ``astar``).
+        planners: global planner names (``reference``, ``straight``, ``astar``; the old ``static`` is ``straight``).
         speeds: max forward speeds, m/s.
         trials: trials per world and setting.
         seed: base seed of the trial seeds.
@@ -86,7 +86,7 @@ class BenchConfig:
     worlds: Optional[str] = None
     split: str = "test50"
     policies: Tuple[str, ...] = ("fsmt",)
-    planners: Tuple[str, ...] = ("static",)
+    planners: Tuple[str, ...] = ("reference",)
     speeds: Tuple[float, ...] = DEFAULT_SPEEDS
     trials: int = 3
     seed: int = 0
@@ -246,10 +246,10 @@ def run_task(task: TrialTask) -> Dict[str, Any]:
 
     world = _load_world(task.world_dir, task.world_idx)
     policy = make_policy(task.policy, max_v=task.max_v, max_w=task.max_w, **task.options)
-    planner = make_planner(task.planner, **task.planner_options)
+    planner = make_planner(task.planner, world=world, **task.planner_options)
     safety = None
     if task.safety:
-        from lics.safety import SafetyCheck  # engineer D's module, imported only when asked for
+        from lics.safety import SafetyCheck  # imported only when asked for
 
         safety = SafetyCheck()
     cfg = TrialConfig(

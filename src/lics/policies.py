@@ -29,8 +29,8 @@ class PolicyError(ValueError):
 class Policy(Protocol):
     """A local planner: scan + odometry + plan in, velocity command out.
 
-    Implementations: ``lics`` (the learned Transformer), ``fsmt`` (expert), ``dwa`` (baseline), ``goal``
-    (drive toward the local goal; a test policy), ``teleop``.
+    Implementations: ``lics`` (the learned Transformer), ``lics_release`` (the authors' released weights),
+    ``fsmt`` (expert), ``dwa`` (baseline), ``goal`` (drive toward the local goal; a test policy), ``teleop``.
     """
 
     name: str
@@ -77,6 +77,7 @@ _REGISTRY: Dict[str, str] = {
     "fsmt": "lics.experts.fsmt:make_fsmt",
     "dwa": "lics.experts.dwa:make_dwa",
     "lics": "lics.learning.policy:make_lics",
+    "lics_release": "lics.learning.release:make_release",  # the authors' released weights, their run-time rules
 }
 
 

@@ -2,8 +2,8 @@
 
 Examples::
 
-    lics bench --worlds ../shared/barn --split test50 --policy fsmt,dwa --planner static \\
-        --speeds 1.2,1.4,1.6,1.8,2.0 --trials 3 --workers 2 --out build/bench/static
+    lics bench --worlds ../shared/barn --split test50 --policy fsmt,dwa --planner reference \\
+        --speeds 1.2,1.4,1.6,1.8,2.0 --trials 3 --workers 2 --out build/bench/reference
     lics bench --worlds ../shared/barn --policy fsmt --planner astar --speeds 1.4 --out build/bench/astar
     lics bench --policy lics --policy-opt model=models/lics.pt --out build/bench/lics --safety on
     lics bench --fast --out build/bench/fast          # generated worlds, a handful of them, 1 trial (CI)
@@ -34,7 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--worlds", help="BARN world folder (default: generate the split's worlds into OUT/worlds)")
     parser.add_argument("--split", default="test50", help="split: test50, train, all, 0-9, 3,5,7")
     parser.add_argument("--policy", default="fsmt", help="comma-separated policies, e.g. fsmt,dwa,lics (default fsmt)")
-    parser.add_argument("--planner", default="static", help="comma-separated planners: static, astar (default static)")
+    parser.add_argument("--planner", default="reference",
+                        help="comma-separated planners: reference (the world's path, the paper's static plan), "
+                             "straight (straight segment, harder), astar (default reference)")
     parser.add_argument("--speeds", default="1.2,1.4,1.6,1.8,2.0", help="comma-separated max speeds, m/s")
     parser.add_argument("--trials", type=int, default=3, help="trials per world and setting (default 3)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
@@ -109,7 +111,9 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         policies = tuple(_csv(args.policy))
-        planners = tuple(_csv(args.planner))
+        from lics.planning.base import canonical_planner
+
+        planners = tuple(canonical_planner(p) for p in _csv(args.planner))  # static (old name) -> straight
         speeds = tuple(float(s) for s in _csv(args.speeds))
         limit = args.limit
         trials = args.trials

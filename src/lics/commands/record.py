@@ -5,6 +5,7 @@ Examples::
     lics worlds generate --out data/worlds --count 100           # or use the BARN folder
     lics record --expert fsmt --noise 0.25 --worlds data/worlds --split all --trials 2 --workers 2 --out data/demos
     lics record --worlds ../shared/barn --split train --out data/barn_demos      # the paper's 250 training worlds
+    lics record --worlds ../shared/barn --split train --planner reference --out data/demos_reference  # path_N.npy plan
 
 Re-running the same command continues an interrupted recording (existing bags are skipped). Prints a JSON
 summary (attempts by outcome, bags written, trials per minute).
@@ -35,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-v", type=float, default=2.0, help="max forward speed, m/s (default 2.0)")
     parser.add_argument("--max-w", type=float, default=3.14, help="max turn rate, rad/s (default 3.14)")
     parser.add_argument("--lookahead", type=float, default=2.0, help="local goal distance L, m (default 2.0)")
-    parser.add_argument("--planner", default="astar", help="global planner (default astar)")
+    parser.add_argument("--planner", default="astar",
+                        help="global planner: astar, reference (the world's path), straight (default astar)")
     parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     parser.add_argument("--timeout", type=float, default=100.0, help="trial timeout, s (default 100)")
     parser.add_argument("--compression", default="none", choices=["none", "bz2"], help="bag compression")
@@ -53,13 +55,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from lics.commands.sim import parse_options
     from lics.data.record import RecordConfig, RecordError, record
+    from lics.planning.base import canonical_planner
     from lics.world import WorldError, split_indices
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         config = RecordConfig(
             expert=args.expert, noise=args.noise, max_v=args.max_v, max_w=args.max_w, lookahead=args.lookahead,
-            planner=args.planner, trials=args.trials, max_attempts=args.max_attempts, seed=args.seed,
+            planner=canonical_planner(args.planner), trials=args.trials, max_attempts=args.max_attempts, seed=args.seed,
             timeout=args.timeout, compression=args.compression, expert_options=parse_options(args.opt),
             driver=args.driver, driver_options=parse_options(args.driver_opt), keep_failed=args.keep_failed,
         ).check()

@@ -25,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--worlds", help="BARN world folder (default: a generated world)")
     parser.add_argument("--world", type=int, default=0, help="world index N (default 0)")
     parser.add_argument("--policy", default="goal", help="policy name: goal, fsmt, dwa, lics (default goal)")
-    parser.add_argument("--planner", default="static", help="global planner: static, astar (default static)")
+    parser.add_argument("--planner", default="reference",
+                        help="global planner: reference (the world's path), straight, astar (default reference)")
     parser.add_argument("--max-v", type=float, default=0.5, help="max forward speed, m/s (default 0.5)")
     parser.add_argument("--max-w", type=float, default=3.14, help="max turn rate, rad/s (default 3.14)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed (and generated-world seed) (default 0)")
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             world = generate_world(args.seed + args.world, index=args.world)
         options = parse_options(args.opt)
         policy = make_policy(args.policy, max_v=args.max_v, max_w=args.max_w, **options)
-        planner = make_planner(args.planner)
+        planner = make_planner(args.planner, world=world)
         safety = None
         if args.safety:
             from lics.safety import SafetyCheck

@@ -154,7 +154,7 @@ def record_world(worlds_dir: str, index: int, out_dir: str, config: RecordConfig
                             timeout=config.timeout, lookahead=config.lookahead, seed=seed, exec_noise=config.noise)
         steps: List[Any] = []
         ta = time.perf_counter()
-        result = run_trial(world, _make_expert(config), make_planner(config.planner), trial, safety=None,
+        result = run_trial(world, _make_expert(config), make_planner(config.planner, world=world), trial, safety=None,
                            on_step=steps.append, driver=driver)
         rec = {"attempt": a, "seed": seed, "outcome": result.outcome, "time": round(result.time, 3),
                "steps": result.steps, "sim_wall_s": round(time.perf_counter() - ta, 3), "bag": None}

@@ -2,9 +2,10 @@
 
 Serves the ``move_base`` action (move_base_msgs/MoveBaseAction) and ``/move_base_simple/goal`` (goals in
 ``odom``, or any frame tf can transform to it), integrates ``/front/scan`` + ``/odometry/filtered`` into the
-planner (A* on a rolling costmap, or the static straight plan) and publishes ``nav_msgs/Path`` on the plan
-topic (default ``/move_base/GlobalPlanner/plan``, as move_base names it). The action succeeds when the robot is
-within ``goal_tolerance`` of the goal. On a robot that runs a real move_base this node is not started.
+planner (A* on a rolling costmap, the world's reference path, or the straight segment) and publishes
+``nav_msgs/Path`` on the plan topic (default ``/move_base/GlobalPlanner/plan``, as move_base names it). The
+action succeeds when the robot is within ``goal_tolerance`` of the goal. On a robot that runs a real move_base
+this node is not started.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ class PlannerNodeConfig:
     """Parameters of ``global_planner`` (private namespace).
 
     Attributes:
-        planner: ``astar`` (costmap from the scans) or ``static`` (straight segment start → goal).
+        planner: ``astar`` (costmap from the scans), ``reference`` (the world's reference path; needs
+            ``planner_options: {worlds_dir: ..., world_idx: N}``) or ``straight`` (segment start → goal).
         fallback: planner used when ``planner`` cannot be built (empty: fail instead).
         planner_options: keyword options of the planner factory (e.g. ``inflation_radius``).
         plan_topic: where the plan is published.
@@ -43,7 +45,7 @@ class PlannerNodeConfig:
     """
 
     planner: str = "astar"
-    fallback: str = "static"
+    fallback: str = "straight"
     planner_options: Dict[str, Any] = field(default_factory=dict)
     plan_topic: str = "/move_base/GlobalPlanner/plan"
     scan_topic: str = "/front/scan"
@@ -56,7 +58,7 @@ class PlannerNodeConfig:
 
     def check(self) -> PlannerNodeConfig:
         if not self.planner:
-            raise PlannerNodeError("global_planner ~planner must name a planner (astar, static)")
+            raise PlannerNodeError("global_planner ~planner must name a planner (astar, reference, straight)")
         for name in ("publish_period", "goal_tolerance"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0):
