@@ -77,6 +77,8 @@ _REGISTRY: Dict[str, str] = {
     "fsmt": "lics.experts.fsmt:make_fsmt",
     "dwa": "lics.experts.dwa:make_dwa",
     "lics": "lics.learning.policy:make_lics",
+    "lics_paper": "lics.runtime.chains:make_lics_paper",  # the network alone (the paper's configuration)
+    "lics_paper_safety": "lics.runtime.chains:make_lics_paper_safety",  # + the paper's safety check, no steering
     "lics_release": "lics.learning.release:make_release",  # the authors' released weights, their run-time rules
 }
 
