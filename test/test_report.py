@@ -21,7 +21,7 @@ from lics.report import (
 )
 
 
-def _t(policy, v, w, k, outcome, time, score, safety=False, planner="static", model=None):
+def _t(policy, v, w, k, outcome, time, score, safety=False, planner="reference", model=None):
     d = {
         "policy": policy,
         "planner": planner,
@@ -92,8 +92,8 @@ def test_tables_match_hand_computation(tmp_path):
     assert _cell(t1["fsmt"], "1.2") == (100.0, 11.0, 0.35)
     assert _cell(t1["fsmt"], "1.4") == (25.0, 10.0, 0.1)
     assert t1["lics"]["safety"] is False  # the safety-on trials are not mixed into Table I
-    assert rep["aggregates"]["lics|static|1.4|safety-off"]["collision_pct"] == 25.0
-    assert rep["aggregates"]["lics|static|1.4|safety-off"]["timeout_pct"] == 25.0
+    assert rep["aggregates"]["lics|reference|1.4|safety-off"]["collision_pct"] == 25.0
+    assert rep["aggregates"]["lics|reference|1.4|safety-off"]["timeout_pct"] == 25.0
 
     t2 = {r["label"]: r for r in rep["table2"]["rows"]}
     assert (t2["lics"]["success_pct"], t2["lics"]["avg_time_s"], t2["lics"]["avg_score"]) == (100.0, 8.0, 0.45)
@@ -121,7 +121,7 @@ def test_tables_match_hand_computation(tmp_path):
     assert _cell(on, "1.4") == (75.0, 11.0, 0.275) and _cell(off, "1.4") == (50.0, 9.0, 0.225)
 
     md = render_markdown(rep, ["lics report --results a b"])
-    assert "| **lics** | 75.00 / 9.50 / 0.3000 | 50.00 / 9.00 / 0.2250 |" in md
+    assert "| **lics** (shipped chain) | 75.00 / 9.50 / 0.3000 | 50.00 / 9.00 / 0.2250 |" in md
     assert "| fsmt | 100.00 / 11.00 / 0.3500 | 25.00 / 10.00 / 0.1000 |" in md
     assert "lics bench --policy lics --opt model=m2.pt" not in md  # commands come only from the caller
     assert "lics report --results a b" in md
@@ -180,10 +180,11 @@ def test_replace_section_markers():
 def test_rows_run_otherwise_than_the_main_safety_setting_say_which_way(monkeypatch, tmp_path):
     """Tables and the speed-sweep legend name the safety setting of a row that differs from the main one."""
     from lics import report as rep
+    from lics.report import tables
 
-    assert rep._row_name("lics", True, True) == "**lics**"
-    assert rep._row_name("fsmt", False, True) == "fsmt (safety off)"
-    assert rep._row_name("lics", True, False) == "**lics** (safety on)"
+    assert tables._row_name("lics", True, True) == "**lics** (shipped chain)"
+    assert tables._row_name("fsmt", False, True) == "fsmt (safety off)"
+    assert tables._row_name("lics", True, False) == "**lics** (shipped chain) (safety on)"
     labels = []
     import matplotlib.axes
 
@@ -238,7 +239,8 @@ def test_trajectory_grid_reruns_recorded_trial(tmp_path):
     for w in (0, 1):
         for k in (0, 1):
             res = run_trial(
-                worlds[w], make_policy("goal", max_v=1.0), make_planner("static"), TrialConfig(max_v=1.0, seed=7 + k)
+                worlds[w], make_policy("goal", max_v=1.0), make_planner("reference", world=worlds[w]),
+                TrialConfig(max_v=1.0, seed=7 + k),
             )
             d = _t("goal", 1.0, w, k, "S" if res.success else "C" if res.collided else "T", res.time, res.nav_metric)
             d["seed"] = 7 + k
@@ -256,3 +258,32 @@ def test_trajectory_grid_reruns_recorded_trial(tmp_path):
     g = trajectory_grid(recs, rep, str(tmp_path / "grid2.png"), world_loader=worlds.__getitem__, rerun=False)
     assert sorted((p["world_idx"], p["rerun"]) for p in g["panels"]) == [(0, True), (1, False)]
     assert os.path.getsize(g["path"]) > 10000
+
+
+def test_reference_table_straight_table_paper_rows_and_the_human_slot(tmp_path):
+    """Table I is the reference path; the straight segment (also read from the old name 'static') has its own
+    table; the paper's rows and the release come in their order; the LiCS-man row says what it needs."""
+    trials = []
+    for pol in ("lics_release", "fsmt", "lics_paper_safety", "lics", "lics_paper"):
+        trials += [_t(pol, 1.4, 0, 0, "S", 10, 0.4), _t(pol, 1.4, 6, 0, "S", 8, 0.5)]
+    trials += [_t("lics_paper", 1.4, 0, 0, "C", 3, 0, planner="static"),  # an old results folder
+               _t("lics_paper", 1.4, 6, 0, "S", 9, 0.45, planner="straight")]
+    recs, sources = load_results([_write(tmp_path / "r", trials)])
+    assert {r.planner for r in recs} == {"reference", "straight"}
+    rep = build_report(recs, ReportConfig(), sources)
+    assert [r["label"] for r in rep["table1"]["rows"]] == ["lics", "lics_paper", "lics_paper_safety", "lics_release",
+                                                           "fsmt"]
+    assert rep["table1"]["planner"] == "reference" and rep["straight"]["planner"] == "straight"
+    assert [r["label"] for r in rep["straight"]["rows"]] == ["lics_paper"]
+    assert rep["straight"]["rows"][0]["cells"]["1.4"]["success_pct"] == 50.0
+    assert rep["human"] == {"label": "lics_human", "present": False, "note": rep["human"]["note"]}
+    md = render_markdown(rep)
+    assert "Table I — the world's reference path" in md and "harder than the paper's setting" in md
+    assert "lics_paper (network alone, the paper's configuration)" in md
+    assert "lics_paper_safety (network + the paper's safety check, no steering)" in md
+    assert "lics_release (the authors' released weights" in md
+    assert md.count("lics_human (LiCS-man: needs a person's demonstrations") == 2  # Table I and the straight one
+    assert "docs/human-demonstrations.md" in md
+    recs2, _ = load_results([_write(tmp_path / "h", trials + [_t("lics_human", 1.4, 0, 0, "S", 10, 0.4)])])
+    rep2 = build_report(recs2, ReportConfig(policies=("lics", "lics_human")), [])
+    assert rep2["human"]["present"] and "LiCS-man:" not in render_markdown(rep2)

@@ -2,7 +2,7 @@
 
 Examples::
 
-    lics report --results build/bench/static build/bench/astar --out build/bench/report
+    lics report --results build/bench/reference build/bench/straight build/bench/astar --out build/bench/report
     lics report --results runs/static runs/mlp runs/sigma0 --label runs/mlp=lics_mlp --label runs/sigma0=lics_sigma0 \\
         --out runs/report --model-card models/MODEL_CARD.md --section results
 
@@ -56,11 +56,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--readme-tables", default="table1", help="tables for --readme (default table1)")
     parser.add_argument(
         "--tables",
-        default="table1,table2,table3,ablation,safety",
+        default="table1,straight,table2,table3,ablation,safety",
         help="tables that go into the model card section, e.g. table1 for a README headline (default all)",
     )
     parser.add_argument(
-        "--policies", default="lics,fsmt,dwa", help="rows of Tables I-III, in order (default lics,fsmt,dwa)"
+        "--policies",
+        default="lics,lics_paper,lics_paper_safety,lics_release,fsmt,dwa",
+        help="rows of the tables, in order (default lics,lics_paper,lics_paper_safety,lics_release,fsmt,dwa)",
     )
     parser.add_argument(
         "--experts", default="fsmt,dwa", help="labels that rank the hardest worlds (Table III) (default fsmt,dwa)"
@@ -78,7 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grid-policies", help="policies of the trajectory grid (default: first 3 of Table I)")
     parser.add_argument("--grid-worlds", help="worlds of the trajectory grid (default: the 2 hardest)")
     parser.add_argument("--grid-speed", type=float, help="max speed of the trajectory grid (default: highest run)")
-    parser.add_argument("--grid-planner", help="planner of the trajectory grid (default static)")
+    parser.add_argument("--grid-planner", help="planner of the trajectory grid (default reference)")
     parser.add_argument(
         "--grid-stored",
         action="store_true",
