@@ -24,6 +24,7 @@ COMMANDS = {
     "train": ("lics.commands.train", "train a LiCS model (or an ablation) on demonstration bags"),
     "export": ("lics.commands.export", "export a checkpoint to ONNX / TorchScript"),
     "report": ("lics.commands.report", "merge benchmark results into the paper's tables, plots and model card"),
+    "calibrate": ("lics.commands.calibrate", "compare the simulator with a Gazebo harness log, per world"),
 }
 
 
