@@ -10,28 +10,36 @@
 #                                                         -> build/bench/worlds
 #   3. lics bench, 1 trial per world: fsmt and dwa (safety filter off: their own collision checks), and lics
 #      as shipped, through the safety filter (LICS_SAFETY, default on; only if models/lics.pt exists)
-#        static plan at 1.4 and 2.0 m/s                   -> build/bench/static, build/bench/lics_static
+#        reference path (the world's path_N.npy, the paper's static plan) at 1.4 and 2.0 m/s
+#                                                         -> build/bench/reference, build/bench/lics_reference
+#        straight start-goal segment, same speeds (harder) -> build/bench/straight, build/bench/lics_straight
 #        A* plan at 1.4 m/s                               -> build/bench/astar, build/bench/lics_astar
 #        lics with the safety filter the other way        -> build/bench/safety
+#      the paper's two configurations, lics_paper (the network alone) and lics_paper_safety (+ the paper's
+#      safety check, no steering), on every plan above   -> build/bench/paper_{reference,straight,astar}
+#      the authors' released weights lics_release (RELEASE, default ../shared/peer/lics_release_transformer_99.pth,
+#      skipped with a message when absent), same plans  -> build/bench/release_{reference,straight,astar}
 #   4. lics report (tables, report.json, plots)           -> build/bench/report
 #   With BARN_DIR=../shared/barn (any BARN folder) the worlds are the first FAST_WORLDS of its test50 split.
 #
-# FULL variant (`FULL=1 make bench`; the issue-7 experiments of the model card, hours on a laptop):
+# FULL variant (`FULL=1 make bench`; the experiments of the model card, hours on a laptop):
 #   BARN test50 (BARN_DIR, default ../shared/barn), 3 trials per world and setting:
-#     Table I    static plan, 1.2 1.4 1.6 1.8 2.0 m/s, fsmt dwa        -> build/bench/full/static
-#                and lics (safety filter on)                           -> build/bench/full/lics_static
+#     Table I    reference path, 1.2 1.4 1.6 1.8 2.0 m/s, fsmt dwa     -> build/bench/full/reference
+#                and lics (safety filter on)                           -> build/bench/full/lics_reference
+#     Straight   the straight segment, same speeds                     -> build/bench/full/{straight,lics_straight}
+#     Paper rows lics_paper, lics_paper_safety, lics_release on every plan (as in the fast variant)
 #     Table II   A* plan at 1.4 m/s, fsmt dwa                          -> build/bench/full/astar
 #                and lics                                              -> build/bench/full/lics_astar
 #     Table III  the 16 hardest worlds by the experts' results (from the two runs above, in the report)
-#     Ablation   models/lics_{mlp,rnn,lstm,sigma0}.pt as policy lics, static plan, all speeds
+#     Ablation   models/lics_{mlp,rnn,lstm,sigma0}.pt as policy lics, reference path, all speeds
 #                                                                      -> build/bench/full/ablation_NAME
-#     Safety     lics with the safety filter off, every speed (on = Table I)
+#     Safety     lics with the safety filter off, every speed, reference path (on = Table I)
 #                                                                      -> build/bench/full/safety
 #   then lics report into build/bench/full/report and the `results` section of models/MODEL_CARD.md (with
 #   copies of report.json, tables.md and the PNGs in models/results/, which the card links to), and — when
 #   README.md has `<!-- BEGIN results -->` / `<!-- END results -->` markers — Table I and the plot into it.
-#   Trial count: 3 policies × 5 speeds × 50 worlds × 3 = 2250 (Table I) + 450 (II) + 750 per ablation model
-#   + 750 (safety).
+#   Trial count: 3 policies × 5 speeds × 50 worlds × 3 = 2250 per speed table (reference, straight) + 450 (II)
+#   + 750 per ablation model + 750 (safety) + 2 × 1650 (paper rows) + 1650 (release).
 #
 # Environment:
 #   FULL=1           run the full variant
@@ -52,6 +60,8 @@
 #   LICS_SAFETY=on|off  the safety filter of the lics rows (default on, as lics_node runs on the robot: the
 #                    report's Tables I-III and ablation show that setting, the safety table both)
 #   PERF=0           skip lics perf
+#   RELEASE=PATH     the authors' released weights for the lics_release rows (default
+#                    ../shared/peer/lics_release_transformer_99.pth; missing: those rows are skipped)
 set -euo pipefail
 
 command -v lics >/dev/null || { echo "bench.sh: 'lics' is not on PATH (run 'make bench', or put .venv/bin on PATH)" >&2; exit 2; }
@@ -142,30 +152,50 @@ RESULTS=()
 LABELS=()
 
 if [ -n "$EXPERT_LIST" ]; then
-  # Table I: static plan, speed sweep; Table II (and III): A* at 1.4 m/s
-  run_bench "$OUT/static" "${COMMON[@]}" --policy "$EXPERT_LIST" --planner static --speeds "$SPEEDS"
+  # Table I: the reference path, speed sweep; the straight segment likewise; Table II (and III): A* at 1.4 m/s
+  run_bench "$OUT/reference" "${COMMON[@]}" --policy "$EXPERT_LIST" --planner reference --speeds "$SPEEDS"
+  run_bench "$OUT/straight" "${COMMON[@]}" --policy "$EXPERT_LIST" --planner straight --speeds "$SPEEDS"
   run_bench "$OUT/astar" "${COMMON[@]}" --policy "$EXPERT_LIST" --planner astar --speeds 1.4
-  RESULTS+=("$OUT/static" "$OUT/astar")
+  RESULTS+=("$OUT/reference" "$OUT/straight" "$OUT/astar")
 fi
 
 if [ "$RUN_LICS" = 1 ]; then
-  run_bench "$OUT/lics_static" "${COMMON[@]}" "${LICS_RUN[@]}" --planner static --speeds "$SPEEDS"
+  run_bench "$OUT/lics_reference" "${COMMON[@]}" "${LICS_RUN[@]}" --planner reference --speeds "$SPEEDS"
+  run_bench "$OUT/lics_straight" "${COMMON[@]}" "${LICS_RUN[@]}" --planner straight --speeds "$SPEEDS"
   run_bench "$OUT/lics_astar" "${COMMON[@]}" "${LICS_RUN[@]}" --planner astar --speeds 1.4
   # the safety filter the other way, same speeds
-  run_bench "$OUT/safety" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" --planner static \
+  run_bench "$OUT/safety" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$MODEL" --planner reference \
     --speeds "$SPEEDS" --safety "$OTHER_SAFETY"
-  RESULTS+=("$OUT/lics_static" "$OUT/lics_astar" "$OUT/safety")
+  RESULTS+=("$OUT/lics_reference" "$OUT/lics_straight" "$OUT/lics_astar" "$OUT/safety")
+  # the paper's two configurations (their own layers only: no downstream filter)
+  PAPER_RUN=(--policy lics_paper,lics_paper_safety --policy-opt "model=$MODEL" --safety off)
+  run_bench "$OUT/paper_reference" "${COMMON[@]}" "${PAPER_RUN[@]}" --planner reference --speeds "$SPEEDS"
+  run_bench "$OUT/paper_straight" "${COMMON[@]}" "${PAPER_RUN[@]}" --planner straight --speeds "$SPEEDS"
+  run_bench "$OUT/paper_astar" "${COMMON[@]}" "${PAPER_RUN[@]}" --planner astar --speeds 1.4
+  RESULTS+=("$OUT/paper_reference" "$OUT/paper_straight" "$OUT/paper_astar")
+fi
+
+# the authors' released weights with their run-time rules (no safety layer, as in their submission)
+RELEASE=${RELEASE:-../shared/peer/lics_release_transformer_99.pth}
+if [ -f "$RELEASE" ]; then
+  RELEASE_RUN=(--policy lics_release --policy-opt "model=$RELEASE" --safety off)
+  run_bench "$OUT/release_reference" "${COMMON[@]}" "${RELEASE_RUN[@]}" --planner reference --speeds "$SPEEDS"
+  run_bench "$OUT/release_straight" "${COMMON[@]}" "${RELEASE_RUN[@]}" --planner straight --speeds "$SPEEDS"
+  run_bench "$OUT/release_astar" "${COMMON[@]}" "${RELEASE_RUN[@]}" --planner astar --speeds 1.4
+  RESULTS+=("$OUT/release_reference" "$OUT/release_straight" "$OUT/release_astar")
+else
+  say "no $RELEASE: no lics_release rows (set RELEASE=PATH to the authors' lics_release_transformer_99.pth)"
 fi
 
 if [ "$FULL" = 1 ] && [ "$RUN_LICS" = 1 ]; then
   # the run-time additions: the network without the stall recovery, and without the escape memory as well
   run_bench "$OUT/lics_norecovery" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:recovery=false \
-    --planner static --speeds "$SPEEDS"
-  REACTIVE=(--policy-opt lics:recovery=false --policy-opt lics:escape=false --planner static --speeds "$SPEEDS")
+    --planner reference --speeds "$SPEEDS"
+  REACTIVE=(--policy-opt lics:recovery=false --policy-opt lics:escape=false --planner reference --speeds "$SPEEDS")
   run_bench "$OUT/lics_reactive" "${COMMON[@]}" "${LICS_RUN[@]}" "${REACTIVE[@]}"
   # the stall recovery without the escape memory's way out (FSMT-style rotation only)
   run_bench "$OUT/lics_unguided" "${COMMON[@]}" "${LICS_RUN[@]}" --policy-opt lics:guided_recovery=false \
-    --planner static --speeds "$SPEEDS"
+    --planner reference --speeds "$SPEEDS"
   RESULTS+=("$OUT/lics_norecovery" "$OUT/lics_reactive" "$OUT/lics_unguided")
   LABELS+=(--label "$OUT/lics_norecovery=lics_norecovery" --label "$OUT/lics_reactive=lics_reactive"
            --label "$OUT/lics_unguided=lics_unguided")
@@ -197,7 +227,7 @@ if [ "$FULL" = 1 ]; then
       continue
     fi
     run_bench "$OUT/ablation_$name" "${COMMON[@]}" --policy lics --policy-opt "lics:model=$path" \
-      --safety "$LICS_SAFETY" --planner static --speeds "$SPEEDS"
+      --safety "$LICS_SAFETY" --planner reference --speeds "$SPEEDS"
     RESULTS+=("$OUT/ablation_$name")
     LABELS+=(--label "$OUT/ablation_$name=$name")
   done
