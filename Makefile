@@ -39,7 +39,7 @@ apt:
 
 venv: $(VENV)/.stamp-requirements
 
-$(VENV)/.stamp-requirements: requirements.txt setup.py | apt
+$(VENV)/.stamp-requirements: requirements.txt requirements-runtime.txt setup.py | apt
 	@echo "[setup] python venv at $(VENV)"
 	@[ -x $(PY) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
 	@$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt

@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import math
+import pathlib
 import pickle
+import re
 
 import numpy as np
 import pytest
 import torch
 
 from lics.data.features import InputSpec
+from lics.inference.artifact import ArtifactError
 from lics.learning import fused
 from lics.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from lics.learning.export import ExportError, make_runner
+from lics.learning.export import ExportError, export_runtime, make_runner
 from lics.learning.models import ARCHS, ModelConfig, ModelError, build_model, count_parameters
 from lics.learning.policy import LicsPolicyError, make_lics
 from lics.policies import make_policy
@@ -198,6 +201,9 @@ def test_checkpoint_of_another_architecture_is_refused(tmp_path):
     with pytest.raises(CheckpointError, match="lstm.pt is a 'lstm' checkpoint, expected architecture 'transformer'"):
         load_checkpoint(path, expect_arch="transformer")
     with pytest.raises(CheckpointError, match="lstm"):
+        make_lics(2.0, 3.14, model=path, arch="transformer", backend="torch")
+    export_runtime(path)
+    with pytest.raises(ArtifactError, match="lstm.runtime.json is a 'lstm' model, expected architecture"):
         make_lics(2.0, 3.14, model=path, arch="transformer")
     # weights of one architecture under another's config: re-signed so only the shapes are wrong
     from lics.learning.checkpoint import checkpoint_digest
@@ -270,3 +276,22 @@ def test_lics_policy_stops_on_bad_input_and_resamples_other_lidars(tmp_path):
     assert policy.errors >= 2
     with pytest.raises(LicsPolicyError, match="unknown options"):
         make_lics(2.0, 3.14, model=path, colour="red")
+
+
+# --------------------------------------------------------------------------------------------- shipped model --
+SHIPPED = pathlib.Path(__file__).resolve().parents[1] / "models" / "lics.pt"
+
+
+def test_shipped_checkpoint_records_its_config():
+    assert SHIPPED.is_file(), "the package ships models/lics.pt"
+    ckpt = load_checkpoint(str(SHIPPED), expect_arch="transformer")
+    cfg = ckpt.config
+    assert (cfg.arch, cfg.beams, cfg.patches, cfg.d_model, cfg.heads) == ("transformer", 720, 36, 32, 4)
+    assert (cfg.enc_layers, cfg.dec_layers, cfg.ffn) == (3, 3, 256)
+    assert ckpt.input_spec.laser_clip == 5.0 and ckpt.input_spec.lookahead == 2.0
+    assert (ckpt.max_v, ckpt.max_w) == (2.0, 3.14)
+    data = ckpt.meta["data"]
+    assert data["worlds"] >= 200 and data["samples"] > 50000  # trained on the BARN train split
+    trained_on = {int(re.search(r"world_(\d+)_", name).group(1)) for name in data["bag_names"]}
+    assert len(trained_on) == data["worlds"]
+    assert not trained_on & set(range(0, 300, 6)), "test50 worlds leaked into training"

@@ -1,14 +1,15 @@
-"""The shipped model: ``models/lics.pt`` loads through ``LicsPolicy`` with its recorded config and drives."""
+"""The shipped model: ``models/lics.pt`` loads through ``LicsPolicy`` with its recorded config and drives.
+
+Torch-free (also run by the Python 3.8 job); the checkpoint's own record is checked in ``test_models.py``."""
 
 from __future__ import annotations
 
 import pathlib
-import re
 
 import pytest
 
 from lics.barn import TrialConfig, run_trial
-from lics.learning.checkpoint import load_checkpoint
+from lics.inference.artifact import load_runtime_model
 from lics.planning.base import make_planner
 from lics.policies import make_policy
 from lics.ros.worlds import scene_world
@@ -17,19 +18,12 @@ from lics.world import generate_world
 MODEL = pathlib.Path(__file__).resolve().parents[1] / "models" / "lics.pt"
 
 
-def test_shipped_checkpoint_records_its_config():
+def test_shipped_artifact_records_its_config():
+    """What the run time reads (no torch): the manifest beside the checkpoint."""
     assert MODEL.is_file(), "the package ships models/lics.pt"
-    ckpt = load_checkpoint(str(MODEL), expect_arch="transformer")
-    cfg = ckpt.config
-    assert (cfg.arch, cfg.beams, cfg.patches, cfg.d_model, cfg.heads) == ("transformer", 720, 36, 32, 4)
-    assert (cfg.enc_layers, cfg.dec_layers, cfg.ffn) == (3, 3, 256)
-    assert ckpt.input_spec.laser_clip == 5.0 and ckpt.input_spec.lookahead == 2.0
-    assert (ckpt.max_v, ckpt.max_w) == (2.0, 3.14)
-    data = ckpt.meta["data"]
-    assert data["worlds"] >= 200 and data["samples"] > 50000  # trained on the BARN train split
-    trained_on = {int(re.search(r"world_(\d+)_", name).group(1)) for name in data["bag_names"]}
-    assert len(trained_on) == data["worlds"]
-    assert not trained_on & set(range(0, 300, 6)), "test50 worlds leaked into training"
+    desc, _ = load_runtime_model(str(MODEL), expect_arch="transformer")
+    assert desc.input_spec.laser_clip == 5.0 and desc.input_spec.lookahead == 2.0
+    assert (desc.max_v, desc.max_w) == (2.0, 3.14)
 
 
 def test_shipped_model_reaches_the_goal_in_an_open_world():

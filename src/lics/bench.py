@@ -586,6 +586,13 @@ def write_outputs(
         lines.append(t["out_line"])
     atomic_write_text(paths["out"], "\n".join(lines) + "\n")
     atomic_write_text(paths["summary"], render_summary(result, command))
+    try:
+        import matplotlib  # noqa: F401  (a training-set dependency: the run time installs without it)
+    except ImportError:
+        LOG.warning("matplotlib is not installed: %s has no plots (pip install matplotlib)", out_dir)
+        for key in ("success_png", "time_png", "score_png"):
+            del paths[key]
+        return paths
     _plot(result, "success", "success rate (%)", paths["success_png"], scale=100.0)
     _plot(result, "avg_time", "avg time of successes (s)", paths["time_png"])
     _plot(result, "avg_score", "avg score", paths["score_png"])

@@ -5,8 +5,10 @@ Examples::
     lics export --model models/lics.pt --onnx                 # writes models/lics.onnx
     lics export --model models/lics.pt --onnx out/lics.onnx --torchscript out/lics.ts --bench
 
-The ONNX file carries the checkpoint's digest in its metadata; ``make_lics`` uses a matching ``NAME.onnx`` next
-to ``NAME.pt`` instead of exporting in memory. Inputs: ``scan`` (B, H) float32 cleaned ranges in metres,
+``--onnx`` (the default) writes the run-time artifact: ``NAME.onnx`` and its manifest ``NAME.runtime.json``
+(architecture, input spec, action scales, the sha256 of the ONNX bytes and of the checkpoint, probe outputs),
+which the torch-free run time (``LicsPolicy``, ``lics_node``) loads and verifies.
+Inputs: ``scan`` (B, H) float32 cleaned ranges in metres,
 ``goal`` (B, 2) float32 unit vector; output ``action`` (B, 2) normalised (v, ω) (multiply by the checkpoint's
 action scales).
 """
@@ -24,7 +26,8 @@ __all__ = ["add_arguments", "run"]
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default="models/lics.pt", help="checkpoint (default models/lics.pt)")
     parser.add_argument("--onnx", nargs="?", const="", default=None, metavar="PATH",
-                        help="write ONNX (default path: the checkpoint's with .onnx)")
+                        help="write the run-time artifact: ONNX + NAME.runtime.json "
+                             "(default path: the checkpoint's with .onnx)")
     parser.add_argument("--torchscript", nargs="?", const="", default=None, metavar="PATH",
                         help="write frozen TorchScript (default path: the checkpoint's with .ts)")
     parser.add_argument("--dynamic-batch", action="store_true",
@@ -42,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         OnnxRunner,
         TorchRunner,
         TorchScriptRunner,
-        export_onnx,
+        export_runtime,
         export_torchscript,
         inference_graph,
         time_runner,
@@ -59,15 +62,10 @@ def run(args: argparse.Namespace) -> int:
         graph, batch1 = (ck.model, False) if args.dynamic_batch else inference_graph(ck.model)
         out["batch"] = "1" if batch1 else "dynamic"
         if args.onnx is not None:
-            path = args.onnx or stem + ".onnx"
-            data = export_onnx(graph, beams, path=path, dynamic_batch=not batch1,
-                               metadata={"lics_checkpoint_digest": ck.digest, "arch": ck.config.arch,
-                                         "batch": out["batch"],
-                                         "max_v": repr(ck.max_v), "max_w": repr(ck.max_w),
-                                         "beams": str(beams), "laser_clip": repr(ck.input_spec.laser_clip),
-                                         "lookahead": repr(ck.input_spec.lookahead)})
-            out["onnx"] = path
-            runners.append(OnnxRunner(None, beams, onnx_bytes=data))
+            written = export_runtime(args.model, onnx_path=args.onnx or None, dynamic_batch=args.dynamic_batch)
+            out.update(written)
+            with open(written["onnx"], "rb") as f:
+                runners.append(OnnxRunner(None, beams, onnx_bytes=f.read()))
         if args.torchscript is not None:
             path = args.torchscript or stem + ".ts"
             module = export_torchscript(graph, beams, path=path)

@@ -37,6 +37,7 @@ from torch import nn
 
 import lics
 from lics.data.features import InputSpec
+from lics.inference.artifact import ArtifactError
 from lics.learning.models import ModelConfig, ModelError, build_model
 
 __all__ = [
@@ -59,8 +60,9 @@ _HASHED_KEYS = (
 )
 
 
-class CheckpointError(RuntimeError):
-    """A checkpoint that is missing, unreadable, tampered with, or of another architecture (names the file)."""
+class CheckpointError(ArtifactError):
+    """A checkpoint that is missing, unreadable, tampered with, of another architecture or with non-finite weights
+    (names the file). An :class:`lics.inference.artifact.ArtifactError`, so one ``except`` serves both formats."""
 
 
 @dataclass(frozen=True)
@@ -235,6 +237,12 @@ def load_checkpoint(path: str, expect_arch: Optional[str] = None) -> Checkpoint:
         max_w = float(payload["action_scale"]["max_w"])
     except (KeyError, TypeError, ValueError, ModelError) as exc:
         raise CheckpointError("%s has an invalid description: %s" % (path, exc)) from None
+    bad = sorted(name for name, t in payload["state_dict"].items() if not bool(torch.isfinite(t).all()))
+    if bad:
+        raise CheckpointError(
+            "%s has non-finite weights (NaN or inf in %s%s); refusing it"
+            % (path, ", ".join(bad[:3]), " and %d more" % (len(bad) - 3) if len(bad) > 3 else "")
+        )
     if expect_arch is not None and config.arch != expect_arch:
         raise CheckpointError(
             "%s is a %r checkpoint, expected architecture %r" % (path, config.arch, expect_arch)

@@ -9,7 +9,9 @@ torch. ``auto`` picks the first available of :data:`AUTO_ORDER` (the order measu
 
 from __future__ import annotations
 
+import hashlib
 import io
+import json
 import logging
 import math
 import os
@@ -22,7 +24,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lics.fileutil import atomic_write_bytes
+from lics.fileutil import atomic_write_bytes, atomic_write_text
+from lics.inference.runners import Batch1Mixin, RunnerError, onnxruntime_available
+from lics.inference.runners import OnnxRunner as RuntimeOnnxRunner
 
 __all__ = [
     "AUTO_ORDER",
@@ -34,6 +38,7 @@ __all__ = [
     "TorchScriptRunner",
     "available_backends",
     "export_onnx",
+    "export_runtime",
     "export_torchscript",
     "make_runner",
     "time_runner",
@@ -218,22 +223,7 @@ def inference_graph(model: nn.Module) -> Tuple[nn.Module, bool]:
     return model.eval(), False
 
 
-class _Batch1Mixin:
-    """Runs a batch-1-only graph row by row when given a larger batch."""
-
-    batch1 = False
-
-    def _one(self, scan: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def run(self, scan: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """``scan`` (B, H), ``goal`` (B, 2) float32 -> (B, 2) float32."""
-        if self.batch1 and scan.shape[0] != 1:
-            return np.concatenate([self._one(scan[i:i + 1], goal[i:i + 1]) for i in range(scan.shape[0])])
-        return self._one(scan, goal)
-
-
-class TorchScriptRunner(_Batch1Mixin):
+class TorchScriptRunner(Batch1Mixin):
     """A traced, frozen and inference-optimised TorchScript graph (of the batch-1 graph when there is one)."""
 
     name = "torchscript"
@@ -251,38 +241,21 @@ class TorchScriptRunner(_Batch1Mixin):
             return self.module(torch.from_numpy(scan), torch.from_numpy(goal)).numpy()
 
 
-class OnnxRunner(_Batch1Mixin):
-    """onnxruntime on the CPU, one intra-op thread, all graph optimisations (batch-1 graph when there is one)."""
-
-    name = "onnx"
+class OnnxRunner(RuntimeOnnxRunner):
+    """The run time's :class:`lics.inference.runners.OnnxRunner`, built from a torch model (exported in memory,
+    the batch-1 graph when there is one) or from ONNX bytes."""
 
     def __init__(self, model: Optional[nn.Module], beams: int, onnx_bytes: Optional[bytes] = None,
                  threads: int = 1) -> None:
-        try:
-            import onnxruntime as ort
-        except ImportError as exc:
-            raise ExportError("onnxruntime is not installed: %s" % exc) from None
         if onnx_bytes is None:
             if model is None:
                 raise ExportError("OnnxRunner needs a model or ONNX bytes")
             graph, batch1 = inference_graph(model)
             onnx_bytes = export_onnx(graph, beams, dynamic_batch=not batch1)
-        so = ort.SessionOptions()
-        so.intra_op_num_threads = max(1, int(threads))
-        so.inter_op_num_threads = 1
-        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        so.log_severity_level = 3
         try:
-            self.session = ort.InferenceSession(onnx_bytes, so, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # onnxruntime raises its own exception types
-            raise ExportError("onnxruntime cannot load the model: %s" % exc) from None
-        shape = self.session.get_inputs()[0].shape
-        self.batch1 = shape[0] == 1
-        self._out = [self.session.get_outputs()[0].name]
-
-    def _one(self, scan: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        return self.session.run(self._out, {"scan": scan, "goal": goal})[0]
+            super().__init__(onnx_bytes, threads=threads)
+        except RunnerError as exc:
+            raise ExportError(str(exc)) from None
 
 
 _RUNNERS: Dict[str, Callable[..., object]] = {
@@ -296,11 +269,8 @@ def available_backends() -> List[str]:
     """The back-ends that can run here (onnx needs onnxruntime)."""
     out = []
     for name in BACKENDS:
-        if name == "onnx":
-            try:
-                import onnxruntime  # noqa: F401
-            except ImportError:
-                continue
+        if name == "onnx" and not onnxruntime_available():
+            continue
         out.append(name)
     return out
 
@@ -360,3 +330,77 @@ def time_runner(runner, beams: int, calls: int = 1000, warmup: int = 100) -> np.
         runner.run(scans[i % 64], goals[i % 64])
         out[i] = time.perf_counter() - t
     return out * 1e6
+
+
+def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_batch: bool = False) -> Dict[str, object]:
+    """Writes the run-time artifact of a checkpoint: ``NAME.onnx`` and ``NAME.runtime.json`` beside it.
+
+    The ONNX graph is checked on the manifest's probe inputs against eager torch before anything is written, so
+    a broken export never reaches a robot. See :mod:`lics.inference.artifact` for what the run time verifies.
+
+    Args:
+        checkpoint: the ``.pt`` file (loaded and verified with :func:`lics.learning.checkpoint.load_checkpoint`).
+        onnx_path: where to write the ONNX file; default ``NAME.onnx`` (the manifest is always
+            ``<onnx stem>.runtime.json``, and names its checkpoint by its path relative to the manifest).
+        dynamic_batch: export the batched graph instead of the (faster) batch-1 graph.
+
+    Returns:
+        A summary: the written paths, the graph's batch, the probes' largest difference from eager torch.
+
+    Raises:
+        CheckpointError: the checkpoint cannot be loaded (missing, tampered, non-finite weights).
+        ExportError: the export fails or disagrees with eager torch.
+    """
+    from lics.inference.artifact import (
+        MANIFEST_FORMAT,
+        MANIFEST_VERSION,
+        PROBE_ATOL,
+        PROBE_COUNT,
+        ArtifactError,
+        artifact_paths,
+        check_probes,
+        file_sha256,
+        probe_inputs,
+    )
+    from lics.learning.checkpoint import load_checkpoint
+
+    ck = load_checkpoint(checkpoint)
+    beams = ck.config.beams
+    onnx_path = onnx_path or artifact_paths(checkpoint)[1]
+    man_path = artifact_paths(onnx_path)[2]
+    graph, batch1 = (ck.model, False) if dynamic_batch else inference_graph(ck.model)
+    batch = "1" if batch1 else "dynamic"
+    spec = {"beams": int(beams), "laser_clip": float(ck.input_spec.laser_clip),
+            "lookahead": float(ck.input_spec.lookahead)}
+    data = export_onnx(graph, beams, dynamic_batch=not batch1, metadata={
+        "lics_checkpoint_digest": ck.digest, "arch": ck.config.arch, "batch": batch,
+        "max_v": repr(ck.max_v), "max_w": repr(ck.max_w), "beams": str(beams),
+        "laser_clip": repr(spec["laser_clip"]), "lookahead": repr(spec["lookahead"]),
+    })
+    scan, goal = probe_inputs(beams, PROBE_COUNT)
+    with torch.inference_mode():
+        expected = ck.model.eval()(torch.from_numpy(scan), torch.from_numpy(goal)).numpy().astype(np.float64)
+    if not np.all(np.isfinite(expected)):
+        raise ExportError("%s: eager torch gives non-finite outputs on the probe inputs; not exporting" % checkpoint)
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "format_version": MANIFEST_VERSION,
+        "arch": ck.config.arch,
+        "input_spec": spec,
+        "action_scale": {"max_v": float(ck.max_v), "max_w": float(ck.max_w)},
+        "onnx": {"file": os.path.basename(onnx_path), "sha256": hashlib.sha256(data).hexdigest(), "batch": batch,
+                 "opset": ONNX_OPSET},
+        "checkpoint": {"file": os.path.relpath(os.path.abspath(checkpoint), os.path.dirname(os.path.abspath(man_path))),
+                       "sha256": file_sha256(checkpoint), "digest": ck.digest,
+                       "git_commit": ck.meta.get("git_commit"), "created": ck.meta.get("created"),
+                       "lics_version": ck.meta.get("lics_version")},
+        "probes": {"count": PROBE_COUNT, "atol": PROBE_ATOL, "outputs": [[float(a) for a in row] for row in expected],
+                   "inputs": "lics.inference.artifact.probe_inputs(beams, count)"},
+    }
+    try:
+        err = check_probes(OnnxRunner(None, beams, onnx_bytes=data), manifest, onnx_path)
+    except ArtifactError as exc:
+        raise ExportError(str(exc)) from None
+    atomic_write_bytes(onnx_path, data)
+    atomic_write_text(man_path, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+    return {"onnx": onnx_path, "manifest": man_path, "batch": batch, "probe_max_abs_error": err}

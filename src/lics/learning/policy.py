@@ -1,9 +1,14 @@
 """``LicsPolicy``: the learned local planner behind the :class:`lics.policies.Policy` protocol.
 
-Built from a checkpoint path alone: the file says which network to build, how many beams it takes, the laser
-clip and lookahead it was trained with, and the action scales. ``act()`` builds the input with the same code as
-the dataset (:func:`lics.data.features.model_input`), runs the fastest inference back-end, de-normalises by the
-checkpoint's scales and clips to the trial's limits. It never raises: bad input gives ``STOP`` and a log line.
+Built from a model path alone (``models/NAME.pt``): by default from its run-time artifact, ``NAME.onnx`` +
+``NAME.runtime.json`` (:mod:`lics.inference.artifact`, verified at load, no torch), which says which network it
+is, how many beams it takes, the laser clip and lookahead it was trained with, and the action scales; the torch
+back-ends (``backend=torch`` / ``torchscript``) load the ``.pt`` itself. ``act()`` builds the input with the
+same code as the dataset (:func:`lics.data.features.model_input`), runs the network, de-normalises by the
+model's scales and clips to the trial's limits. It never raises: bad input gives ``STOP`` and a log line; a
+non-finite network output also sets :attr:`LicsPolicy.fault` until :meth:`LicsPolicy.reset`.
+
+This module imports no torch (the run time on a robot has none).
 """
 
 from __future__ import annotations
@@ -17,8 +22,7 @@ from typing import Any, Dict, Optional, Tuple
 import numpy as np
 
 from lics.data.features import FeatureError, InputSpec, model_input
-from lics.learning.checkpoint import Checkpoint, CheckpointError, load_checkpoint
-from lics.learning.export import ExportError, make_runner
+from lics.inference.artifact import ArtifactError, RuntimeModel, load_runtime_model
 from lics.types import STOP, Action, Observation, Path
 
 __all__ = ["DEFAULT_MODEL", "LicsPolicy", "LicsPolicyError", "make_lics", "resolve_model_path"]
@@ -29,19 +33,22 @@ DEFAULT_MODEL = "models/lics.pt"
 ACTION_MODES = ("clip", "scale")
 
 _cache_lock = threading.Lock()
-_cache: Dict[Tuple[str, float, str, str], Tuple[Checkpoint, Any]] = {}
+_cache: Dict[Tuple[str, float, float, str, str], Tuple[RuntimeModel, Any]] = {}
+BACKENDS = ("auto", "onnx", "torchscript", "torch")
 
 
 class LicsPolicyError(ValueError):
-    """Invalid options for the LiCS policy (the checkpoint's own errors are :class:`CheckpointError`)."""
+    """Invalid options for the LiCS policy (the model file's own errors are
+    :class:`lics.inference.artifact.ArtifactError`)."""
 
 
 class LicsPolicy:
     """The LiCS network as a :class:`~lics.policies.Policy`.
 
     Args:
-        checkpoint: a loaded checkpoint.
-        runner: its inference back-end (see :func:`lics.learning.export.make_runner`).
+        checkpoint: the model's description (:class:`lics.inference.artifact.RuntimeModel`, or a torch
+            :class:`lics.learning.checkpoint.Checkpoint`): ``input_spec``, ``max_v``, ``max_w``.
+        runner: its inference back-end (``run(scan, goal)``; see :mod:`lics.inference.runners`).
         max_v: the trial's forward-speed limit, m/s.
         max_w: the trial's turn-rate limit, rad/s.
         lookahead: L in metres; ``None`` uses the checkpoint's (2 m in simulation, 1 m on the real Jackal).
@@ -69,7 +76,7 @@ class LicsPolicy:
 
     name = "lics"
 
-    def __init__(self, checkpoint: Checkpoint, runner: Any, max_v: float, max_w: float,
+    def __init__(self, checkpoint: Any, runner: Any, max_v: float, max_w: float,
                  lookahead: Optional[float] = None, action_mode: str = "clip", escape: bool = True,
                  recovery: bool = True, background_replan: bool = False, guided_recovery: bool = True) -> None:
         if action_mode not in ACTION_MODES:
@@ -86,6 +93,7 @@ class LicsPolicy:
             self._scale = (checkpoint.max_v, checkpoint.max_w)
         self.backend = getattr(runner, "name", "?")
         self.errors = 0
+        self.fault: Optional[str] = None  # set when the network's output is not finite; cleared by reset()
         self._warned = set()
         self.escape: Optional[Any] = None
         if escape:
@@ -102,6 +110,7 @@ class LicsPolicy:
         self.recovering = False
 
     def reset(self) -> None:
+        self.fault = None
         self.guide_plan = None
         self.recovering = False
         if self.escape is not None:
@@ -151,7 +160,8 @@ class LicsPolicy:
             self._warn("infer", "LiCS: inference failed on back-end %s (%s); stopping", self.backend, exc)
             return STOP
         if not (math.isfinite(vn) and math.isfinite(wn)):
-            self._warn("nan", "LiCS: network output is not finite (%r, %r); stopping", vn, wn)
+            self.fault = "the network's output is not finite (%r, %r)" % (vn, wn)
+            self._warn("nan", "LiCS: %s; stopping", self.fault)
             return STOP
         action = self._clip(vn * self._scale[0], wn * self._scale[1])
         if self.recovery is not None and math.isfinite(float(obs.stamp)):
@@ -200,46 +210,42 @@ def resolve_model_path(path: str) -> str:
     return alt if os.path.exists(alt) else path
 
 
-def _load_cached(path: str, backend: str, expect_arch: Optional[str]) -> Tuple[Checkpoint, Any]:
-    """Loads a checkpoint and builds its runner once per process (a benchmark builds a policy per trial)."""
-    try:
-        mtime = os.path.getmtime(path)
-    except OSError:
-        mtime = -1.0
-    key = (os.path.abspath(path), mtime, backend, expect_arch or "")
+def _load_cached(path: str, backend: str, expect_arch: Optional[str]) -> Tuple[Any, Any]:
+    """Loads a model and builds its runner once per process (a benchmark builds a policy per trial).
+
+    ``auto`` / ``onnx``: the run-time artifact (no torch). ``torch`` / ``torchscript``: the checkpoint itself,
+    with torch (a training environment).
+    """
+    if backend not in BACKENDS:
+        raise LicsPolicyError("backend=%r must be one of %s" % (backend, ", ".join(BACKENDS)))
+    stamps = []
+    for f in (path, os.path.splitext(path)[0] + ".onnx"):
+        try:
+            stamps.append(os.path.getmtime(f))
+        except OSError:
+            stamps.append(-1.0)
+    key = (os.path.abspath(path), stamps[0], stamps[1], backend, expect_arch or "")
     with _cache_lock:
         hit = _cache.get(key)
     if hit is not None:
         return hit
-    ckpt = load_checkpoint(path, expect_arch=expect_arch)
-    onnx_bytes = _sidecar_onnx(path, ckpt.digest) if backend in ("auto", "onnx") else None
-    try:
-        runner = make_runner(ckpt.model, ckpt.config.beams, backend=backend, onnx_bytes=onnx_bytes)
-    except ExportError as exc:
-        raise CheckpointError("%s: inference back-end %r: %s" % (path, backend, exc)) from None
+    if backend in ("auto", "onnx"):
+        model, runner = load_runtime_model(path, expect_arch=expect_arch)
+    else:
+        try:
+            from lics.learning.checkpoint import load_checkpoint
+            from lics.learning.export import ExportError, make_runner
+        except ImportError as exc:
+            raise ArtifactError("backend=%s needs torch (%s); the run time uses backend=onnx"
+                                % (backend, exc)) from None
+        model = load_checkpoint(path, expect_arch=expect_arch)
+        try:
+            runner = make_runner(model.model, model.config.beams, backend=backend)
+        except ExportError as exc:
+            raise ArtifactError("%s: inference back-end %r: %s" % (path, backend, exc)) from None
     with _cache_lock:
-        _cache[key] = (ckpt, runner)
-    return ckpt, runner
-
-
-def _sidecar_onnx(path: str, digest: str) -> Optional[bytes]:
-    """The ``.onnx`` written by ``lics export`` next to the checkpoint, if it was exported from this very file."""
-    onnx_path = os.path.splitext(path)[0] + ".onnx"
-    if not os.path.exists(onnx_path):
-        return None
-    try:
-        import onnx
-
-        proto = onnx.load(onnx_path)
-        props = {p.key: p.value for p in proto.metadata_props}
-    except Exception as exc:  # a broken sidecar is ignored: we export in memory instead
-        log.warning("ignoring unreadable %s: %s", onnx_path, exc)
-        return None
-    if props.get("lics_checkpoint_digest") != digest:
-        log.info("ignoring %s: exported from another checkpoint", onnx_path)
-        return None
-    with open(onnx_path, "rb") as f:
-        return f.read()
+        _cache[key] = (model, runner)
+    return model, runner
 
 
 def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: str = "auto",
@@ -252,7 +258,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         max_v: the trial's speed limit, m/s.
         max_w: the trial's turn-rate limit, rad/s.
         model: checkpoint path.
-        backend: ``auto`` (fastest available), ``onnx``, ``torchscript`` or ``torch``.
+        backend: ``auto`` or ``onnx`` (the run-time artifact ``NAME.onnx`` + ``NAME.runtime.json``, onnxruntime,
+            no torch), ``torchscript`` or ``torch`` (the ``.pt`` with torch).
         lookahead: override of the checkpoint's L, m.
         action_mode: ``clip`` or ``scale`` (see :class:`LicsPolicy`).
         arch: when given, the checkpoint must be of this architecture.
@@ -263,7 +270,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
             unguided rotation only.
 
     Raises:
-        CheckpointError: the checkpoint is missing, corrupt, tampered or of another architecture.
+        ArtifactError: the model is missing, stale, corrupt, tampered, of another architecture or not finite (a
+            :class:`lics.learning.checkpoint.CheckpointError` for the torch back-ends).
         LicsPolicyError: unknown options.
     """
     if options:

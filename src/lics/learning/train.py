@@ -348,6 +348,13 @@ def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
                         "train_samples_per_s": _median([h["samples_per_s"] for h in history])})
     if not os.path.exists(paths["best"]):
         raise CheckpointError("%s was not written" % paths["best"])
+    # the run time (robot, node, benchmarks) loads NAME.onnx + NAME.runtime.json: keep them in step with NAME.pt
+    from lics.learning.export import ExportError, export_runtime
+
+    try:
+        summary["runtime"] = export_runtime(paths["best"])
+    except ExportError as exc:
+        raise CheckpointError("%s: the run-time export failed: %s" % (paths["best"], exc)) from None
     return summary
 
 

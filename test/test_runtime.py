@@ -1,0 +1,191 @@
+"""The torch-free run time: the shipped model's artifact loads, drives and is verified at load.
+
+Runs under the training interpreter and in the Python 3.8 job of ``make test`` (no torch installed there):
+nothing here may import torch.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lics.barn import TrialConfig, run_trial
+from lics.inference.artifact import (
+    ArtifactError,
+    artifact_paths,
+    check_probes,
+    file_sha256,
+    load_runtime_model,
+    probe_inputs,
+    read_manifest,
+)
+from lics.planning.base import make_planner
+from lics.policies import make_policy
+from lics.safety import SafetyCheck
+from lics.types import Observation, Path, Pose2D, Scan
+from lics.world import generate_world
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+MODEL = ROOT / "models" / "lics.pt"
+
+
+def _copy_model(tmp_path, name="lics", with_pt=True):
+    """The shipped artifact (and checkpoint) copied into ``tmp_path``; returns the ``.pt`` path there."""
+    for suffix in (".onnx", ".runtime.json") + ((".pt",) if with_pt else ()):
+        shutil.copy(str(ROOT / "models" / ("lics" + suffix)), str(tmp_path / (name + suffix)))
+    return str(tmp_path / (name + ".pt"))
+
+
+def test_the_shipped_artifact_describes_its_network():
+    desc, runner = load_runtime_model(str(MODEL), expect_arch="transformer")
+    assert desc.arch == "transformer" and runner.name == "onnx"
+    spec = desc.input_spec
+    assert (spec.beams, spec.laser_clip, spec.lookahead) == (720, 5.0, 2.0)
+    assert (desc.max_v, desc.max_w) == (2.0, 3.14)
+    man = read_manifest(artifact_paths(str(MODEL))[2])
+    assert man["checkpoint"]["sha256"] == file_sha256(str(MODEL))  # exported from the shipped .pt
+    assert man["onnx"]["sha256"] == file_sha256(str(MODEL.with_suffix(".onnx")))
+    assert check_probes(runner, man, "shipped") < 1e-4
+
+
+@pytest.mark.parametrize("name", ["lics", "lics_sigma0", "lics_mlp", "lics_rnn", "lics_lstm"])
+def test_every_shipped_model_has_a_current_artifact(name):
+    desc, _ = load_runtime_model(str(ROOT / "models" / (name + ".pt")))
+    assert desc.input_spec.beams == 720
+
+
+def test_probe_inputs_are_deterministic_and_in_range():
+    scan, goal = probe_inputs(720)
+    again, _ = probe_inputs(720)
+    assert scan.dtype == np.float32 and scan.shape == (4, 720) and np.array_equal(scan, again)
+    assert scan.min() >= 0.1 and scan.max() <= 5.0
+    assert np.allclose(np.linalg.norm(goal, axis=1), 1.0, atol=1e-6)
+
+
+def test_the_run_time_imports_no_torch():
+    """The shipped policy is built and drives a trial through the safety check with torch made unimportable."""
+    code = (
+        "import sys\n"
+        "class NoTorch:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'torch' or name.startswith('torch.'):\n"
+        "            raise ImportError('torch is blocked in this test')\n"
+        "sys.meta_path.insert(0, NoTorch())\n"
+        "from lics.policies import make_policy\n"
+        "from lics.barn import TrialConfig, run_trial\n"
+        "from lics.planning.base import make_planner\n"
+        "from lics.world import generate_world\n"
+        "import lics.ros.lics_node, lics.sim, lics.experts.fsmt\n"
+        "from lics.safety import SafetyCheck\n"
+        "p = make_policy('lics', max_v=1.4, max_w=3.14, model=%r)\n"
+        "r = run_trial(generate_world(11), p, make_planner('astar'), TrialConfig(max_v=1.4, seed=11),\n"
+        "              safety=SafetyCheck())\n"
+        "assert 'torch' not in sys.modules\n"
+        "print(r.out_line(), p.backend)\n" % str(MODEL)
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "src")] + sys.path))
+    out = subprocess.run([sys.executable, "-c", code], cwd=str(ROOT), env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    line = out.stdout.split()
+    assert line[1] == "1" and line[2] == "0" and line[-1] == "onnx", out.stdout  # success, no collision
+
+
+def test_shipped_policy_drives_a_generated_world_through_the_safety_check():
+    policy = make_policy("lics", max_v=1.4, max_w=3.14, model=str(MODEL))
+    result = run_trial(generate_world(12), policy, make_planner("astar"), TrialConfig(max_v=1.4, seed=12),
+                       safety=SafetyCheck())
+    assert result.success and not result.collided, result.out_line()
+
+
+def test_missing_artifact_names_the_export_command(tmp_path):
+    pt = _copy_model(tmp_path)
+    os.unlink(str(tmp_path / "lics.runtime.json"))
+    with pytest.raises(ArtifactError, match=r"lics.runtime.json is missing.*run `lics export --model .*lics.pt`"):
+        load_runtime_model(pt)
+    pt = _copy_model(tmp_path)
+    os.unlink(str(tmp_path / "lics.onnx"))
+    with pytest.raises(ArtifactError, match=r"lics.onnx is missing .*lics export --model"):
+        make_policy("lics", max_v=1.0, max_w=1.0, model=pt)
+
+
+def test_a_replaced_network_is_refused(tmp_path):
+    """Another network in place of ``lics.onnx`` (the checkpoint genuine): its sha256 is not the manifest's."""
+    pt = _copy_model(tmp_path)
+    shutil.copy(str(ROOT / "models" / "lics_sigma0.onnx"), str(tmp_path / "lics.onnx"))
+    with pytest.raises(ArtifactError, match="a replaced or tampered network; refusing it"):
+        load_runtime_model(pt)
+
+
+def test_a_flipped_byte_is_refused(tmp_path):
+    pt = _copy_model(tmp_path)
+    data = bytearray((tmp_path / "lics.onnx").read_bytes())
+    data[len(data) // 2] ^= 0x01
+    (tmp_path / "lics.onnx").write_bytes(bytes(data))
+    with pytest.raises(ArtifactError, match="tampered"):
+        load_runtime_model(pt)
+
+
+def test_a_stale_artifact_names_the_export_command(tmp_path):
+    """The checkpoint beside the artifact is not the one it was exported from (retrained, or another model)."""
+    pt = _copy_model(tmp_path)
+    shutil.copy(str(ROOT / "models" / "lics_sigma0.pt"), pt)
+    with pytest.raises(ArtifactError, match=r"stale run-time artifact\); run `lics export --model .*lics.pt`"):
+        load_runtime_model(pt)
+
+
+def test_the_artifact_alone_runs_without_its_checkpoint(tmp_path):
+    pt = _copy_model(tmp_path, with_pt=False)
+    desc, runner = load_runtime_model(pt)
+    assert desc.arch == "transformer" and runner.name == "onnx"
+
+
+def test_manifest_probes_catch_a_network_that_gives_other_numbers(tmp_path):
+    pt = _copy_model(tmp_path)
+    man_path = tmp_path / "lics.runtime.json"
+    man = json.loads(man_path.read_text())
+    man["probes"]["outputs"][0][0] += 0.01
+    man_path.write_text(json.dumps(man))
+    with pytest.raises(ArtifactError, match="differ from the exported ones"):
+        load_runtime_model(pt)
+
+
+class _NanRunner:
+    name = "fake"
+
+    def run(self, scan, goal):
+        return np.full((scan.shape[0], 2), np.nan, dtype=np.float32)
+
+
+def test_non_finite_outputs_are_refused_at_load():
+    man = read_manifest(artifact_paths(str(MODEL))[2])
+    with pytest.raises(ArtifactError, match="not finite .* NaN or inf weights; refusing it"):
+        check_probes(_NanRunner(), man, "m.onnx")
+
+
+def test_a_non_finite_output_at_run_time_sets_the_policy_fault():
+    from lics.learning.policy import LicsPolicy
+
+    desc, _ = load_runtime_model(str(MODEL))
+    policy = LicsPolicy(desc, _NanRunner(), 1.4, 3.14, escape=False, recovery=False)
+    plan = Path(np.stack([np.zeros(50), np.linspace(0.0, 10.0, 50)], 1))
+    obs = Observation(scan=Scan(np.full(720, 3.0)), pose=Pose2D(0.0, 0.0, np.pi / 2), plan=plan)
+    a = policy.act(obs)
+    assert (a.v, a.w) == (0.0, 0.0)
+    assert policy.fault is not None and "not finite" in policy.fault
+    policy.reset()
+    assert policy.fault is None
+
+
+def test_an_unknown_backend_is_one_clear_error():
+    from lics.learning.policy import LicsPolicyError
+
+    with pytest.raises(LicsPolicyError, match="backend='tensorrt' must be one of"):
+        make_policy("lics", max_v=1.0, max_w=1.0, model=str(MODEL), backend="tensorrt")
