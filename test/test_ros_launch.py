@@ -29,7 +29,8 @@ def _package_path(monkeypatch):
 
 def test_every_launch_file_parses():
     names: List[str] = sorted(p.name for p in LAUNCH.glob("*.launch"))
-    assert names == ["barn_sim.launch", "jackal.launch", "lics.launch", "record_fsmt.launch", "record_joystick.launch"]
+    assert names == ["barn_sim.launch", "barn_submission.launch", "jackal.launch", "lics.launch", "record_fsmt.launch",
+                     "record_joystick.launch"]
     for name in names:
         nodes, _ = _load(name)
         assert nodes, name

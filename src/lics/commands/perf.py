@@ -1,7 +1,8 @@
 """``lics perf``: micro-benchmarks of every component, merged into one JSON object.
 
-Each of ``lics.sim.perf``, ``lics.planning.perf``, ``lics.experts.perf``, ``lics.learning.perf`` and
-``lics.ros.perf`` that can be imported contributes the dict its ``measure(quick)`` returns; a module that is
+Each of ``lics.sim.perf``, ``lics.planning.perf``, ``lics.experts.perf``, ``lics.learning.perf`` (torch),
+``lics.inference.perf`` (the run time, no torch) and ``lics.ros.perf`` that can be imported contributes the dict
+its ``measure(quick)`` returns; a module that is
 missing (ImportError) is skipped, one whose benchmark fails adds ``"<module>_error"`` instead of aborting.
 The machine (CPU model, core count, Python and numpy versions) is recorded with the numbers.
 
@@ -24,7 +25,8 @@ from typing import Any, Dict, List, Optional
 
 __all__ = ["PERF_MODULES", "add_arguments", "cpu_name", "measure_all", "run"]
 
-PERF_MODULES = ["lics.sim.perf", "lics.planning.perf", "lics.experts.perf", "lics.learning.perf", "lics.ros.perf"]
+PERF_MODULES = ["lics.sim.perf", "lics.planning.perf", "lics.experts.perf", "lics.learning.perf", "lics.inference.perf",
+                "lics.ros.perf"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

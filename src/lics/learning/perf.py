@@ -4,8 +4,7 @@
   goal -> normalised action) on one thread with the fastest back-end, µs; ``lics_infer_backend`` names it,
   ``lics_infer_eager_ratio`` is eager torch's p50 divided by it, ``lics_infer_us_p50_<backend>`` gives each.
   Back-ends are timed in interleaved rounds so a busy machine penalises them alike.
-- ``lics_act_us_p50``: a whole ``LicsPolicy.act()`` (input building with local goal + cleaning + the network),
-  µs, with the chosen back-end.
+- (the whole ``LicsPolicy.act()`` and features + inference, torch-free: :mod:`lics.inference.perf`.)
 - ``train_samples_per_s``: training throughput of the default Transformer (batch 256, AdamW, dropout, grad
   clipping, all cores), samples/s of wall time, on synthetic data: the median of a few rounds
   (``train_samples_per_s_best`` the fastest round; ``train_loadavg_1min`` the machine's load, because on a
@@ -18,7 +17,6 @@ model (same cost).
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from typing import Any, Callable, Dict, Optional
 
@@ -70,35 +68,9 @@ def measure_inference(quick: bool = False) -> Dict[str, Any]:
         }
         for b, v in p50.items():
             out["lics_infer_us_p50_%s" % b] = round(v, 1)
-        out["lics_act_us_p50"] = round(_act_latency(model, runners[best], 300 if quick else 2000), 1)
         return out
     finally:
         torch.set_num_threads(threads)
-
-
-def _act_latency(model, runner, calls: int) -> float:
-    from lics.data.features import InputSpec
-    from lics.learning.checkpoint import load_checkpoint, save_checkpoint
-    from lics.learning.policy import LicsPolicy
-    from lics.types import Observation, Path, Pose2D, Scan
-
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "m.pt")
-        save_checkpoint(path, model, model.cfg, InputSpec(), 2.0, 3.14)
-        ck = load_checkpoint(path)
-    policy = LicsPolicy(ck, runner, 2.0, 3.14)
-    rng = np.random.default_rng(0)
-    plan = Path(np.stack([np.zeros(200), np.linspace(0.0, 10.0, 200)], 1))
-    obs = [Observation(scan=Scan(np.where(rng.random(720) < 0.3, np.inf, rng.random(720) * 8.0)),
-                       pose=Pose2D(0.0, 0.1 * i, 1.57), plan=plan) for i in range(32)]
-    for i in range(50):
-        policy.act(obs[i % 32])
-    t = np.empty(calls)
-    for i in range(calls):
-        t0 = time.perf_counter()
-        policy.act(obs[i % 32])
-        t[i] = time.perf_counter() - t0
-    return float(np.median(t) * 1e6)
 
 
 def measure_training(quick: bool = False, batch: int = 256, threads: Optional[int] = None,
