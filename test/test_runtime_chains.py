@@ -9,6 +9,7 @@ import pytest
 
 from lics.policies import make_policy
 from lics.runtime import CHAINS, ChainError, SafetyLayer, make_chain
+from lics.runtime.chains import build_layers
 from lics.runtime.safety import PAPER_SAFETY
 from lics.types import Action, Observation, Path, Pose2D, Scan
 
@@ -59,12 +60,43 @@ def test_chains_are_named_and_refuse_contradicting_options():
         make_chain("paper", 1.0, 1.0, escape=True)
 
 
+def test_build_layers_composes_in_one_order():
+    assert [layer.name for layer in build_layers("shipped")] == ["guide", "recovery"]
+    assert build_layers("paper") == []
+    assert [layer.name for layer in build_layers("paper_safety")] == ["safety"]
+    assert [layer.name for layer in build_layers("norecovery")] == ["guide"]
+    rec = build_layers("unguided")[1]
+    assert rec.guide is not None and not rec.recovery.config.guided
+
+
 @pytest.mark.skipif(not os.path.exists(MODEL), reason="models/lics.pt is not in this checkout")
 def test_paper_rows_build_the_network_with_their_layers():
     alone = make_policy("lics_paper", max_v=1.4, max_w=3.14, model=MODEL)
-    assert alone.name == "lics_paper" and alone.escape is None and alone.recovery is None
+    assert alone.name == "lics_paper" and alone.escape is None and alone.recovery is None and alone.layers == []
     checked = make_policy("lics_paper_safety", max_v=1.4, max_w=3.14, model=MODEL)
-    assert isinstance(checked, SafetyLayer) and checked.name == "lics_paper_safety"
-    assert checked.inner.escape is None and checked.inner.recovery is None
-    shipped = make_chain("shipped", 1.4, 3.14, model=MODEL)
-    assert shipped.escape is not None and shipped.recovery is not None
+    assert checked.name == "lics_paper_safety" and [layer.name for layer in checked.layers] == ["safety"]
+    assert checked.layers[0].check.config.steer_range == 0.0
+    shipped = make_policy("lics", max_v=1.4, max_w=3.14, model=MODEL)
+    assert shipped.chain_name == "shipped" and shipped.escape is not None and shipped.recovery is not None
+    named = make_policy("lics", max_v=1.4, max_w=3.14, model=MODEL, chain="reactive")
+    assert named.layers == [] and named.chain_name == "reactive"
+    from lics.learning.policy import LicsPolicyError
+
+    with pytest.raises(LicsPolicyError, match="chain='paper' sets the layers"):
+        make_policy("lics", max_v=1.4, max_w=3.14, model=MODEL, chain="paper", escape="false")
+    with pytest.raises(ChainError, match="unknown chain"):
+        make_policy("lics", max_v=1.4, max_w=3.14, model=MODEL, chain="turbo")
+
+
+@pytest.mark.skipif(not os.path.exists(MODEL), reason="models/lics.pt is not in this checkout")
+def test_the_paper_safety_row_never_collides_where_the_network_alone_does():
+    """The in-chain check (steering off) keeps the robot off a wall across the straight plan."""
+    from lics.barn import TrialConfig, run_trial
+    from lics.planning.base import make_planner
+    from lics.ros.worlds import scene_world
+
+    world = scene_world("wall")
+    cfg = TrialConfig(max_v=1.4, seed=0, timeout=15.0)
+    checked = run_trial(world, make_policy("lics_paper_safety", max_v=1.4, max_w=3.14, model=MODEL),
+                        make_planner("straight"), cfg)
+    assert not checked.collided, checked.out_line()

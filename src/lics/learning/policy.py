@@ -23,7 +23,8 @@ import numpy as np
 
 from lics.data.features import FeatureError, InputSpec, model_input
 from lics.inference.artifact import ArtifactError, RuntimeModel, load_runtime_model
-from lics.types import STOP, Action, Observation, Path
+from lics.runtime.layers import StepContext
+from lics.types import STOP, Action, Observation
 
 __all__ = ["DEFAULT_MODEL", "LicsPolicy", "LicsPolicyError", "make_lics", "resolve_model_path"]
 
@@ -72,13 +73,17 @@ class LicsPolicy:
             circling at speed, chains such primitives for up to 4 s (see :class:`StallConfig`).
         background_replan: the escape memory searches in a worker thread (``lics_node`` sets it: the control
             step never waits for an A* search); off in simulation, where it must be deterministic.
+        chain: a named composition of the run-time layers (:data:`lics.runtime.chains.CHAINS`: ``shipped``,
+            ``paper``, ``paper_safety``, ...) instead of the three flags above; the layers run around the
+            network in the chain's order (:mod:`lics.runtime.layers`).
     """
 
     name = "lics"
 
     def __init__(self, checkpoint: Any, runner: Any, max_v: float, max_w: float,
                  lookahead: Optional[float] = None, action_mode: str = "clip", escape: bool = True,
-                 recovery: bool = True, background_replan: bool = False, guided_recovery: bool = True) -> None:
+                 recovery: bool = True, background_replan: bool = False, guided_recovery: bool = True,
+                 chain: Optional[str] = None) -> None:
         if action_mode not in ACTION_MODES:
             raise LicsPolicyError("action_mode=%r must be one of %s" % (action_mode, ", ".join(ACTION_MODES)))
         self.checkpoint = checkpoint
@@ -95,45 +100,37 @@ class LicsPolicy:
         self.errors = 0
         self.fault: Optional[str] = None  # set when the network's output is not finite; cleared by reset()
         self._warned = set()
-        self.escape: Optional[Any] = None
-        if escape:
-            from lics.experts.escape import EscapeMemory
-            from lics.experts.fsmt import FsmtConfig
+        from lics.runtime.chains import Chain, build_layers, get_chain
 
-            self.escape = EscapeMemory(FsmtConfig().escape_config(), background=background_replan)
+        if chain:
+            self.chain = get_chain(str(chain))
+            self.chain_name = str(chain)
+        else:  # the flags: the shipped chain or one of its ablations
+            self.chain = Chain(bool(escape), bool(recovery), bool(guided_recovery), None, "from flags")
+            self.chain_name = "shipped" if (escape and recovery and guided_recovery) else "custom"
+        self.layers = build_layers(self.chain, background_replan=bool(background_replan))
         self.guide_plan: Optional[np.ndarray] = None
-        self.recovery: Optional[Any] = None
-        if recovery:
-            from lics.experts.escape import StallConfig, StallRecovery
 
-            self.recovery = StallRecovery(StallConfig(guided=bool(guided_recovery)))
-        self.recovering = False
+    @property
+    def escape(self) -> Optional[Any]:
+        """The guide's escape memory (:class:`lics.runtime.guide.EscapeMemory`), or None without a guide."""
+        return next((layer.memory for layer in self.layers if layer.name == "guide"), None)
+
+    @property
+    def recovery(self) -> Optional[Any]:
+        """The stall recovery (:class:`lics.runtime.recovery.StallRecovery`), or None without one."""
+        return next((layer.recovery for layer in self.layers if layer.name == "recovery"), None)
+
+    @property
+    def recovering(self) -> bool:
+        """Whether a layer drives a recovery now."""
+        return any(layer.recovering for layer in self.layers)
 
     def reset(self) -> None:
         self.fault = None
         self.guide_plan = None
-        self.recovering = False
-        if self.escape is not None:
-            self.escape.reset()
-        if self.recovery is not None:
-            self.recovery.reset()
-
-    def _plan(self, obs: Observation) -> Any:
-        """The plan to take the local goal from: the given one, or the escape memory's path while it guides."""
-        self.guide_plan = None
-        self._escape_ran = False
-        plan = obs.plan
-        if self.escape is None or plan is None or len(plan) == 0 or not math.isfinite(float(obs.stamp)):
-            return plan
-        pts = np.asarray(plan.points, dtype=np.float64).reshape(-1, 2)
-        if not np.all(np.isfinite(pts)):
-            return plan
-        guide, guided = self.escape.guide(obs.scan, obs.pose, pts, float(obs.stamp))
-        self._escape_ran = True
-        if not guided:
-            return plan
-        self.guide_plan = guide
-        return Path(guide, frame_id=plan.frame_id)
+        for layer in self.layers:
+            layer.reset()
 
     def _warn(self, key: str, msg: str, *args: Any) -> None:
         self.errors += 1
@@ -142,9 +139,14 @@ class LicsPolicy:
             log.warning(msg + " (further occurrences counted in LicsPolicy.errors)", *args)
 
     def act(self, obs: Observation) -> Action:
+        ctx = StepContext()
+        self.guide_plan = None
         try:
             scan = obs.scan
-            plan = self._plan(obs)
+            plan = obs.plan
+            for layer in self.layers:  # before the network: the plan the local goal comes from
+                plan = layer.plan(obs, plan, ctx)
+            self.guide_plan = ctx.guide_plan
             x = model_input(scan.ranges, scan.spec.range_min, scan.spec.range_max, plan, obs.pose, self.spec)
         except (FeatureError, ValueError, TypeError, AttributeError) as exc:
             self._warn("input", "LiCS: cannot build the model input (%s); stopping", exc)
@@ -164,28 +166,14 @@ class LicsPolicy:
             self._warn("nan", "LiCS: %s; stopping", self.fault)
             return STOP
         action = self._clip(vn * self._scale[0], wn * self._scale[1])
-        if self.recovery is not None and math.isfinite(float(obs.stamp)):
-            mv, mw = (float(obs.velocity.v), float(obs.velocity.w)) if obs.velocity is not None else (0.0, 0.0)
-            now = float(obs.stamp)
-            before = self.recovery.recoveries
-            asked = []
-
-            def way_out() -> Optional[np.ndarray]:  # called only when a recovery starts: a stuck event + its path
-                asked.append(True)
-                if self.escape is None:
-                    return None
-                if not self._escape_ran:  # no usable plan this step: no memory path either
-                    self.escape.stuck(now)
-                    return None
-                return self.escape.way_out(obs.pose, now)
-
-            v, w, self.recovering = self.recovery.filter(action.v, action.w, obs.scan, mv, now, mw, obs.pose,
-                                                         guide=way_out)
-            if self.escape is not None and self.recovery.recoveries > before and not asked:
-                self.escape.stuck(now)  # as FSMT reports its recoveries: guide from now on
-            # a reversal into something the laser saw a moment ago but cannot see now: turn in place, or stop
-            v, w = self.recovery.blind_safe(v, w, obs.pose)
-            action = self._clip(v, w)
+        for layer in self.layers:  # after the network: recovery, blind-side memory, safety check
+            try:
+                out = layer.command(obs, action, ctx)
+                action = self._clip(out.v, out.w)
+            except Exception as exc:  # noqa: BLE001 - a failing layer stops the robot, never the loop
+                self._warn("layer-" + layer.name, "LiCS: run-time layer %s failed (%s: %s); stopping",
+                           layer.name, type(exc).__name__, exc)
+                return STOP
         return action
 
     def _clip(self, v: float, w: float) -> Action:
@@ -251,7 +239,7 @@ def _load_cached(path: str, backend: str, expect_arch: Optional[str]) -> Tuple[A
 def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: str = "auto",
               lookahead: Optional[float] = None, action_mode: str = "clip", arch: Optional[str] = None,
               escape: Any = True, recovery: Any = True, background_replan: Any = False,
-              guided_recovery: Any = True, **options: Any) -> LicsPolicy:
+              guided_recovery: Any = True, chain: Optional[str] = None, **options: Any) -> LicsPolicy:
     """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
 
     Args:
@@ -268,6 +256,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         background_replan: escape searches in a worker thread (see :class:`LicsPolicy`).
         guided_recovery: recoveries follow the escape memory's way out (see :class:`LicsPolicy`); ``false``: the
             unguided rotation only.
+        chain: a named composition of the run-time layers instead of the three flags (``shipped``, ``paper``,
+            ``paper_safety``, ``norecovery``, ``reactive``, ``unguided``; :data:`lics.runtime.chains.CHAINS`).
 
     Raises:
         ArtifactError: the model is missing, stale, corrupt, tampered, of another architecture or not finite (a
@@ -284,7 +274,13 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
             if value.lower() not in ("true", "false", "1", "0", "on", "off"):
                 raise LicsPolicyError("%s=%r: use true or false" % (name, value))
             flags[name] = value.lower() in ("true", "1", "on")
+    if chain:
+        from lics.runtime.chains import get_chain
+
+        get_chain(str(chain))  # an unknown name fails here, before the model is loaded
+        if not (flags["escape"] is True and flags["recovery"] is True and flags["guided_recovery"] is True):
+            raise LicsPolicyError("chain=%r sets the layers; leave escape, recovery and guided_recovery out" % chain)
     return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode,
                       escape=bool(flags["escape"]), recovery=bool(flags["recovery"]),
                       background_replan=bool(flags["background_replan"]),
-                      guided_recovery=bool(flags["guided_recovery"]))
+                      guided_recovery=bool(flags["guided_recovery"]), chain=chain or None)

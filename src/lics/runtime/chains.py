@@ -1,20 +1,31 @@
 """Named compositions of run-time layers around the LiCS network: one place that says what each row runs.
 
-``make_chain(name, max_v, max_w, **options)`` builds the chain's policy; the ``lics_paper`` /
-``lics_paper_safety`` entries of :mod:`lics.policies` are two of them, so a benchmark names them as policies
-(``lics bench --policy lics_paper,lics_paper_safety,lics``) and their results carry their own row name.
-Options other than the chain's own (``model``, ``backend``, ``lookahead``, ...) go to the network
-(:func:`lics.learning.policy.make_lics`).
+:data:`CHAINS` names each composition; :func:`build_layers` turns one into the layers
+(:mod:`lics.runtime.layers`) that :class:`lics.learning.policy.LicsPolicy` runs around the network, in order:
+the guide (before the network), then the stall recovery with the blind-side memory, then a safety check.
+``lics`` takes ``chain=NAME`` (``lics bench --policy-opt lics:chain=paper``; default ``shipped``), and the
+``lics_paper`` / ``lics_paper_safety`` entries of :mod:`lics.policies` are two chains under their own policy
+names, so a benchmark's results carry their row name (``lics bench --policy lics_paper,lics_paper_safety``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Union
 
 from lics.safety import SafetyConfig
 
-__all__ = ["CHAINS", "Chain", "ChainError", "chain_names", "make_chain", "make_lics_paper", "make_lics_paper_safety"]
+__all__ = [
+    "CHAINS",
+    "Chain",
+    "ChainError",
+    "build_layers",
+    "chain_names",
+    "get_chain",
+    "make_chain",
+    "make_lics_paper",
+    "make_lics_paper_safety",
+]
 
 
 class ChainError(ValueError):
@@ -55,24 +66,56 @@ def chain_names() -> List[str]:
     return sorted(CHAINS)
 
 
-def make_chain(name: str, max_v: float, max_w: float, **options: Any) -> Any:
-    """The policy of chain ``name`` for a trial's limits (see :data:`CHAINS`)."""
+def get_chain(name: str) -> Chain:
+    """The chain named ``name``.
+
+    Raises:
+        ChainError: no such chain.
+    """
     try:
-        chain = CHAINS[name]
+        return CHAINS[name]
     except KeyError:
         raise ChainError("unknown chain %r; known: %s" % (name, ", ".join(chain_names()))) from None
-    clash = sorted(set(options) & {"escape", "recovery", "guided_recovery"})
+
+
+def build_layers(chain: Union[str, Chain], background_replan: bool = False) -> List[Any]:
+    """The layers of ``chain`` (a name or a :class:`Chain`), in the order they run.
+
+    Args:
+        chain: what to build.
+        background_replan: the guide searches in a worker thread (``lics_node``: the control step never waits
+            for an A* search); off in simulation, where it must be deterministic.
+    """
+    from lics.runtime.layers import CheckLayer, GuideLayer, RecoveryLayer
+
+    c = get_chain(chain) if isinstance(chain, str) else chain
+    layers: List[Any] = []
+    guide = None
+    if c.escape:
+        from lics.experts.fsmt import FsmtConfig
+        from lics.runtime.guide import EscapeMemory
+
+        guide = GuideLayer(EscapeMemory(FsmtConfig().escape_config(), background=background_replan))
+        layers.append(guide)
+    if c.recovery:
+        from lics.runtime.recovery import StallConfig, StallRecovery
+
+        layers.append(RecoveryLayer(StallRecovery(StallConfig(guided=bool(c.guided_recovery))), guide))
+    if c.safety is not None:
+        layers.append(CheckLayer(c.safety))
+    return layers
+
+
+def make_chain(name: str, max_v: float, max_w: float, **options: Any) -> Any:
+    """The LiCS policy of chain ``name`` for a trial's limits (see :data:`CHAINS`); ``options`` go to
+    :func:`lics.learning.policy.make_lics` (``model``, ``backend``, ``lookahead``, ...)."""
+    get_chain(name)
+    clash = sorted(set(options) & {"escape", "recovery", "guided_recovery", "chain"})
     if clash:
         raise ChainError("chain %r fixes %s; pick another chain instead of overriding them" % (name, ", ".join(clash)))
     from lics.learning.policy import make_lics
 
-    policy = make_lics(max_v=max_v, max_w=max_w, escape=chain.escape, recovery=chain.recovery,
-                       guided_recovery=chain.guided_recovery, **options)
-    if chain.safety is None:
-        return policy
-    from lics.runtime.safety import SafetyLayer
-
-    return SafetyLayer(policy, chain.safety)
+    return make_lics(max_v=max_v, max_w=max_w, chain=name, **options)
 
 
 def _named(chain: str, label: str):
