@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 
 import numpy as np
 import pytest
@@ -82,3 +83,19 @@ def test_a_trial_with_the_reference_plan_reaches_the_goal():
     r = run_trial(world, make_policy("fsmt", max_v=1.4, max_w=3.14), make_planner("reference", world=world),
                   TrialConfig(max_v=1.4, max_w=3.14, seed=0))
     assert r.success, r.out_line()
+
+
+def test_the_recorder_follows_the_reference_plan(tmp_path):
+    from lics.data.reader import read_bag
+    from lics.data.record import RecordConfig, record
+    from lics.ros.worlds import scene_world
+    from lics.world import write_world
+
+    worlds = tmp_path / "worlds"
+    write_world(scene_world("empty", 0), worlds, 0)  # no obstacle: the goal-seeking test expert succeeds
+    out = str(tmp_path / "demos")
+    cfg = RecordConfig(expert="goal", planner="reference", trials=1, max_attempts=2, noise=0.0, max_v=1.0, max_w=1.0)
+    s = record(str(worlds), [0], out, cfg, workers=1)
+    assert s["bags_written"] == 1, s
+    bag = read_bag(os.path.join(out, sorted(f for f in os.listdir(out) if f.endswith(".bag"))[0]))
+    assert bag.meta.planner == "reference" and bag.meta.success and len(bag) > 20
