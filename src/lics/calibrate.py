@@ -30,6 +30,7 @@ __all__ = [
     "parse_harness_log",
     "per_world",
     "plot_calibration",
+    "render_markdown",
     "subset_worlds",
 ]
 
@@ -285,3 +286,30 @@ def plot_calibration(report: Dict[str, Any], path: str, title: str = "") -> str:
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def render_markdown(report: Dict[str, Any], png: str = "calibration.png") -> str:
+    """A markdown block of the calibration (for a model card): the headline table, the disagreeing worlds, the
+    plot and the command."""
+    c = report["config"]
+    tr = report["time_ratio"]
+    s, g = report["sim"], report["gazebo"]
+    lines = [
+        "#### Simulator vs Gazebo: %s, %s plan at %s m/s, %d worlds (%s)"
+        % (c["policy"], c["planner"], c["max_v"], len(report["worlds"]), c["log"]),
+        "",
+        "| | trials | success % | collision % | mean over worlds of the mean time of successes (s) |",
+        "|---|---:|---:|---:|---:|",
+        "| simulator | %d | %s | %s | %s |" % (s["trials"], s["success_pct"], s["collision_pct"], s["mean_time_s"]),
+        "| Gazebo log | %d | %s | %s | %s |" % (g["trials"], g["success_pct"], g["collision_pct"], g["mean_time_s"]),
+        "",
+        "Per world, time of successes sim / Gazebo: median %s (10th-90th percentile %s-%s, %d worlds); "
+        "correlation of the per-world mean times r = %s. Worlds that disagree (%s): %s."
+        % (tr["median"], tr["p10"], tr["p90"], tr["n"], report["time_correlation"], report["disagree_rule"],
+           ", ".join("%d (%s)" % (d["world_idx"], d["why"]) for d in report["disagree"]) or "none"),
+        "",
+        "![per-world time, simulator vs Gazebo](%s)" % png,
+    ]
+    if report.get("command"):
+        lines += ["", "```bash", report["command"], "```"]
+    return "\n".join(lines) + "\n"

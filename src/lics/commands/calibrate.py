@@ -9,7 +9,8 @@ Examples::
 
 Writes ``OUT/calibration.json`` (success / collision rates on both sides, the sim/Gazebo time-ratio median and
 10th-90th percentiles, the per-world time correlation, every world, the worlds that disagree and every
-simulator trial) and ``OUT/calibration.png`` (the per-world scatter), and prints the headline numbers.
+simulator trial), ``OUT/calibration.png`` (the per-world scatter) and ``OUT/calibration.md`` (a markdown block
+of both for a model card), and prints the headline numbers.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lics.calibrate import CalibrationConfig, CalibrationError, calibrate, plot_calibration
+    from lics.calibrate import CalibrationConfig, CalibrationError, calibrate, plot_calibration, render_markdown
     from lics.commands.sim import parse_options
     from lics.executor import make_executor
     from lics.fileutil import atomic_write_text
@@ -70,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     png = plot_calibration(rep, os.path.join(args.out, "calibration.png"),
                            title="%s · %s plan · %.1f m/s · %d worlds" % (args.policy, args.planner, args.max_v,
                                                                          len(rep["worlds"])))
+    atomic_write_text(os.path.join(args.out, "calibration.md"), render_markdown(rep))
     tr = rep["time_ratio"]
     print("worlds %d  success sim %s %% / Gazebo %s %%  collision sim %s %% / Gazebo %s %%"
           % (len(rep["worlds"]), rep["sim"]["success_pct"], rep["gazebo"]["success_pct"],
@@ -77,5 +79,5 @@ def run(args: argparse.Namespace) -> int:
     print("time ratio sim/Gazebo median %s (p10-p90 %s-%s)  correlation %s  disagree: %s"
           % (tr["median"], tr["p10"], tr["p90"], rep["time_correlation"],
              ", ".join(str(d["world_idx"]) for d in rep["disagree"]) or "none"))
-    print("wrote %s and %s" % (path, png))
+    print("wrote %s, %s and calibration.md" % (path, png))
     return 0
