@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Union
 
+from lics.runtime.safety import PAPER_SAFETY
 from lics.safety import SafetyConfig
 
 __all__ = [
@@ -53,7 +54,7 @@ class Chain:
 
 CHAINS: Dict[str, Chain] = {
     "paper": Chain(False, False, False, None, "the network alone (the paper's Table I configuration)"),
-    "paper_safety": Chain(False, False, False, SafetyConfig(steer_range=0.0),
+    "paper_safety": Chain(False, False, False, PAPER_SAFETY,
                           "the network + the paper's safety check (slow down, rotate, back up or stop; no steering)"),
     "shipped": Chain(True, True, True, None, "the network + guide, stall recovery and blind-side memory (lics)"),
     "norecovery": Chain(True, False, False, None, "shipped without the stall recovery"),

@@ -2,8 +2,9 @@
 
 :data:`PAPER_SAFETY` is the paper's check (§II-C): linear / radial ROI, time to collision; when unsafe slow
 down, rotate in place, back up or stop — :class:`lics.safety.SafetyCheck` with its steering off
-(``steer_range = 0``). The package's shipped check steers a blocked command to the nearest free arc first; it
-runs downstream of the policy (the C++ nodelet on the robot, ``lics bench --safety on`` in simulation).
+(``steer_range = 0``) on the footprint itself (``margin = 0``). The package's shipped check steers a blocked
+command to the nearest free arc first; it runs downstream of the policy (the C++ nodelet on the robot,
+``lics bench --safety on`` in simulation).
 """
 
 from __future__ import annotations
@@ -18,7 +19,13 @@ __all__ = ["PAPER_SAFETY", "SafetyLayer"]
 
 log = logging.getLogger(__name__)
 
-PAPER_SAFETY = SafetyConfig(steer_range=0.0)  # the paper's recovery order, no steering
+# The paper's check: its recovery order, no steering, and the footprint itself (l x h bumper to bumper, wheels
+# included) with no extra margin. With the 3 cm margin of the shipped (steering) check, the network stopped in
+# front of gaps it passes: generated validation worlds 30000+0..29, reference path, 24/30 and 26/30 successes at
+# 1.2 / 2.0 m/s (all failures timeouts) against 30/30 and 29/30 for the network alone; with margin 0, 30/30 and
+# 29/30, and 59/60 and 60/60 on worlds 30000+30..89 at 1.6 / 2.0 m/s (network alone 59/60 twice, one collision
+# each), never a collision.
+PAPER_SAFETY = SafetyConfig(steer_range=0.0, margin=0.0)
 
 
 class SafetyLayer:
