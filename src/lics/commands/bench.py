@@ -1,16 +1,9 @@
 """``lics bench``: benchmark policies over a split of worlds and a sweep of max speeds.
 
-Examples::
-
-    lics bench --worlds ../shared/barn --split test50 --policy fsmt,dwa --planner static \\
-        --speeds 1.2,1.4,1.6,1.8,2.0 --trials 3 --workers 2 --out build/bench/static
-    lics bench --worlds ../shared/barn --policy fsmt --planner astar --speeds 1.4 --out build/bench/astar
-    lics bench --policy lics --policy-opt model=models/lics.pt --out build/bench/lics --safety on
-    lics bench --fast --out build/bench/fast          # generated worlds, a handful of them, 1 trial (CI)
-
 Without ``--worlds`` the split's worlds are generated into ``OUT/worlds`` (world N = ``generate_world(
 WORLD_SEED + N)``, as ``lics worlds generate``), so the benchmark runs without the BARN folder.
-``--policy-opt KEY=VALUE`` goes to every policy, ``--policy-opt POLICY:KEY=VALUE`` to one.
+``--model PATH`` is the LiCS model (``--policy-opt lics:model=PATH``); ``--policy-opt KEY=VALUE`` goes to every
+policy, ``--policy-opt POLICY:KEY=VALUE`` to one (the same form as ``lics sim``).
 Writes ``OUT/results.json``, ``OUT/out.txt``, ``OUT/summary.md`` and ``OUT/{success,time,score}.png``.
 """
 
@@ -20,10 +13,20 @@ import argparse
 import logging
 import os
 import shlex
-import sys
-from typing import Any, Dict, List, Sequence
+from typing import List
 
-__all__ = ["add_arguments", "command_argv", "parse_policy_options", "run"]
+from lics.commands.common import UserError, check_model, check_output_dir, parse_floats, parse_options
+from lics.commands.common import parse_policy_options as parse_policy_options
+
+__all__ = ["EXAMPLES", "add_arguments", "command_argv", "parse_policy_options", "run"]
+
+EXAMPLES = """
+  lics bench --fast --out build/bench/fast                  # generated worlds, 4 of them, 1 trial (a smoke run)
+  lics bench --worlds ../shared/barn --split test50 --policy fsmt,dwa --speeds 1.2,1.4,1.6,1.8,2.0 \\
+      --trials 3 --workers 2 --out build/bench/static
+  lics bench --worlds ../shared/barn --policy lics --model models/lics.pt --safety on --speeds 1.4 \\
+      --out build/bench/lics
+"""
 
 
 def _csv(s: str) -> List[str]:
@@ -36,6 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", default="fsmt", help="comma-separated policies, e.g. fsmt,dwa,lics (default fsmt)")
     parser.add_argument("--planner", default="static", help="comma-separated planners: static, astar (default static)")
     parser.add_argument("--speeds", default="1.2,1.4,1.6,1.8,2.0", help="comma-separated max speeds, m/s")
+    parser.add_argument("--model", metavar="PATH",
+                        help="LiCS model (default models/lics.pt); same as --policy-opt lics:model=PATH")
     parser.add_argument("--trials", type=int, default=3, help="trials per world and setting (default 3)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
     parser.add_argument("--out", default="build/bench", help="output folder (default build/bench)")
@@ -59,24 +64,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def parse_policy_options(items: Sequence[str], policies: Sequence[str]) -> Dict[str, Dict[str, Any]]:
-    """``["model=m.pt", "fsmt:lookahead=1"]`` → ``{policy: {key: value}}`` (unprefixed → every policy)."""
-    from lics.commands.sim import parse_options
-
-    out: Dict[str, Dict[str, Any]] = {p: {} for p in policies}
-    for item in items:
-        key, _, _ = item.partition("=")
-        target, sep, _ = key.partition(":")
-        if sep:
-            if target not in out:
-                raise ValueError("--policy-opt %r names policy %r, which is not run (%s)" % (item, target, policies))
-            out[target].update(parse_options([item[len(target) + 1 :]]))
-        else:
-            for p in out:
-                out[p].update(parse_options([item]))
-    return {p: o for p, o in out.items() if o}
-
-
 def command_argv(args: argparse.Namespace) -> List[str]:
     """The ``lics bench`` command line equivalent to ``args`` (every option spelled out), for results.json."""
     argv = ["lics", "bench"]
@@ -88,6 +75,8 @@ def command_argv(args: argparse.Namespace) -> List[str]:
     argv += ["--timeout", repr(args.timeout), "--safety", args.safety]
     if not args.worlds:
         argv += ["--world-seed", str(args.world_seed)]
+    if getattr(args, "model", None):
+        argv += ["--model", args.model]
     for item in args.policy_opt:
         argv += ["--policy-opt", item]
     for item in args.planner_opt:
@@ -103,14 +92,22 @@ def command_argv(args: argparse.Namespace) -> List[str]:
 
 def run(args: argparse.Namespace) -> int:
     from lics.bench import FAST_WORLDS, BenchConfig, BenchError, run_bench, write_outputs
-    from lics.commands.sim import parse_options
     from lics.executor import make_executor
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         policies = tuple(_csv(args.policy))
         planners = tuple(_csv(args.planner))
-        speeds = tuple(float(s) for s in _csv(args.speeds))
+        speeds = tuple(parse_floats(args.speeds, "--speeds", "m/s"))
+        policy_options = parse_policy_options(args.policy_opt, policies)
+        if args.model:
+            if "lics" not in policies:
+                raise UserError("--model %s: a LiCS model, but --policy %s does not run lics"
+                                % (args.model, args.policy))
+            policy_options.setdefault("lics", {})["model"] = args.model
+        if "model" in policy_options.get("lics", {}):
+            check_model(str(policy_options["lics"]["model"]), "--model" if args.model else "--policy-opt lics:model")
+        check_output_dir(args.out, "--out")
         limit = args.limit
         trials = args.trials
         if args.fast:
@@ -128,8 +125,8 @@ def run(args: argparse.Namespace) -> int:
             exec_noise=args.exec_noise,
             trial_timeout=args.timeout,
             safety=args.safety == "on",
-            policy_options=parse_policy_options(args.policy_opt, policies),
-            planner_options=parse_options(args.planner_opt),
+            policy_options=policy_options,
+            planner_options=parse_options(args.planner_opt, "--planner-opt"),
             max_worlds=limit,
             world_seed=args.world_seed,
             generated_dir=None if args.worlds else os.path.join(args.out, "worlds"),
@@ -140,9 +137,10 @@ def run(args: argparse.Namespace) -> int:
             result = run_bench(config, executor=executor, progress=not args.no_progress)
         finally:
             executor.close()
+    except UserError:
+        raise
     except (BenchError, ValueError) as exc:
-        print("lics bench: %s" % exc, file=sys.stderr)
-        return 2
+        raise UserError(str(exc)) from None
     argv = command_argv(args)
     paths = write_outputs(result, args.out, command=" ".join(shlex.quote(a) for a in argv), argv=argv)
     for a in result.aggregates:

@@ -30,9 +30,9 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Dict, Optional, Tuple
 
-import cv2
 import numpy as np
 
+from lics.distance_transform import distance_cells
 from lics.experts.plan_input import plan_points
 from lics.geometry import resample_ranges
 from lics.logutil import ThrottledLogger
@@ -311,8 +311,7 @@ class DwaPlanner:
         if not occ.any():
             dist = np.full(occ.shape, 1e6, dtype=np.float32)
         else:
-            dist = cv2.distanceTransform((occ == 0).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-            dist = dist * np.float32(cfg.resolution)
+            dist = distance_cells(occ) * np.float32(cfg.resolution)
         cost = np.zeros(occ.shape, dtype=np.float64)
         near = dist <= cfg.inflation_radius
         cost[near] = 252.0 * np.exp(-cfg.cost_scaling_factor * np.maximum(dist[near] - self._inscribed, 0.0))

@@ -24,6 +24,7 @@ from typing import Optional, Tuple
 import cv2
 import numpy as np
 
+from lics.distance_transform import distance_cells
 from lics.types import Pose2D, Scan, ScanSpec
 
 __all__ = ["Costmap", "CostmapConfig", "CostmapError"]
@@ -245,7 +246,7 @@ class Costmap:
             if free.all():
                 self._distance = np.full(free.shape, np.float32(1e6))
             else:
-                d = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+                d = distance_cells(self.occupied)  # not cv2.distanceTransform: its last bit varies between calls
                 self._distance = (d * np.float32(self.resolution)).astype(np.float32)
         return self._distance
 
