@@ -1,10 +1,5 @@
 """``lics export``: a checkpoint to ONNX and/or TorchScript for a CPU-only robot computer.
 
-Examples::
-
-    lics export --model models/lics.pt --onnx                 # writes models/lics.onnx
-    lics export --model models/lics.pt --onnx out/lics.onnx --torchscript out/lics.ts --bench
-
 The ONNX file carries the checkpoint's digest in its metadata; ``make_lics`` uses a matching ``NAME.onnx`` next
 to ``NAME.pt`` instead of exporting in memory. Inputs: ``scan`` (B, H) float32 cleaned ranges in metres,
 ``goal`` (B, 2) float32 unit vector; output ``action`` (B, 2) normalised (v, ω) (multiply by the checkpoint's
@@ -16,9 +11,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 
-__all__ = ["add_arguments", "run"]
+from lics.commands.common import UserError, check_model, check_output_file
+
+__all__ = ["EXAMPLES", "add_arguments", "run"]
+
+EXAMPLES = """
+  lics export --model models/lics.pt --onnx                 # writes models/lics.onnx
+  lics export --model models/lics.pt --onnx out/lics.onnx --torchscript out/lics.ts --bench
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,10 +51,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.onnx is None and args.torchscript is None and not args.bench:
         args.onnx = ""
-    stem = os.path.splitext(args.model)[0]
+    model_path = check_model(args.model, "--model")
+    stem = os.path.splitext(model_path)[0]
+    if args.onnx is not None:
+        check_output_file(args.onnx or stem + ".onnx", "--onnx")
+    if args.torchscript is not None:
+        check_output_file(args.torchscript or stem + ".ts", "--torchscript")
     out = {"model": args.model}
     try:
-        ck = load_checkpoint(args.model)
+        ck = load_checkpoint(model_path)
         beams = ck.config.beams
         runners = [TorchRunner(ck.model, beams)]
         graph, batch1 = (ck.model, False) if args.dynamic_batch else inference_graph(ck.model)
@@ -84,7 +90,6 @@ def run(args: argparse.Namespace) -> int:
                 us = time_runner(r, beams, calls=2000)
                 out["bench_us_p50"][r.name] = round(float(np.median(us)), 1)
     except (CheckpointError, ExportError) as exc:
-        print("lics export: %s" % exc, file=sys.stderr)
-        return 2
+        raise UserError(str(exc)) from None
     print(json.dumps(out, indent=1, sort_keys=True))
     return 0

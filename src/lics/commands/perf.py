@@ -3,12 +3,9 @@
 Each of ``lics.sim.perf``, ``lics.planning.perf``, ``lics.experts.perf``, ``lics.learning.perf`` and
 ``lics.ros.perf`` that can be imported contributes the dict its ``measure(quick)`` returns; a module that is
 missing (ImportError) is skipped, one whose benchmark fails adds ``"<module>_error"`` instead of aborting.
-The machine (CPU model, core count, Python and numpy versions) is recorded with the numbers.
-
-Example::
-
-    lics perf --json            # about 5 s per component
-    lics perf --json --quick    # about 1 s per component (smoke test)
+The machine (CPU model, core count, Python and numpy versions) is recorded with the numbers. The LiCS
+inference numbers use ``--model`` (default ``models/lics.pt``; a randomly initialised network of the default
+shape when that file is missing).
 """
 
 from __future__ import annotations
@@ -22,7 +19,13 @@ import sys
 import time
 from typing import Any, Dict, List, Optional
 
-__all__ = ["PERF_MODULES", "add_arguments", "cpu_name", "measure_all", "run"]
+__all__ = ["EXAMPLES", "PERF_MODULES", "add_arguments", "cpu_name", "measure_all", "run"]
+
+EXAMPLES = """
+  lics perf --json                                          # about 5 s per component
+  lics perf --json --quick --out build/perf.json            # about 1 s per component (smoke test)
+  lics perf --only lics.learning.perf --model models/lics_mlp.pt
+"""
 
 PERF_MODULES = ["lics.sim.perf", "lics.planning.perf", "lics.experts.perf", "lics.learning.perf", "lics.ros.perf"]
 
@@ -32,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (smoke test)")
     parser.add_argument("--only", action="append", help="run only this perf module (repeatable), e.g. lics.sim.perf")
     parser.add_argument("--out", help="also write the JSON object to this file")
+    parser.add_argument("--model", metavar="PATH",
+                        help="LiCS model timed by lics.learning.perf (default models/lics.pt)")
 
 
 def cpu_name() -> str:
@@ -79,6 +84,20 @@ def measure_all(quick: bool = False, modules: Optional[List[str]] = None) -> Dic
 
 
 def run(args: argparse.Namespace) -> int:
+    from lics.commands.common import UserError, check_model, check_output_file
+
+    if args.out:
+        check_output_file(args.out, "--out")
+    for name in args.only or []:
+        if name not in PERF_MODULES:
+            raise UserError("--only %s: not a perf module; use one of %s" % (name, ", ".join(PERF_MODULES)))
+    if getattr(args, "model", None):
+        path = check_model(args.model, "--model")
+        try:
+            import lics.learning.perf as learning_perf
+        except ImportError as exc:
+            raise UserError("--model %s: lics.learning.perf cannot be imported (%s)" % (args.model, exc)) from None
+        learning_perf.DEFAULT_CHECKPOINT = path
     res = measure_all(args.quick, args.only)
     text = json.dumps(res, sort_keys=False)
     if args.out:
@@ -94,4 +113,4 @@ def run(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(run(argparse.Namespace(json=True, quick=True, only=None, out=None)))
+    sys.exit(run(argparse.Namespace(json=True, quick=True, only=None, out=None, model=None)))

@@ -1,13 +1,9 @@
 """``lics record``: expert demonstrations with noise injection, one ROS 1 bag per successful trial.
 
-Examples::
-
-    lics worlds generate --out data/worlds --count 100           # or use the BARN folder
-    lics record --expert fsmt --noise 0.25 --worlds data/worlds --split all --trials 2 --workers 2 --out data/demos
-    lics record --worlds ../shared/barn --split train --out data/barn_demos      # the paper's 250 training worlds
-
-Re-running the same command continues an interrupted recording (existing bags are skipped). Prints a JSON
-summary (attempts by outcome, bags written, trials per minute).
+Re-running the same command continues an interrupted recording (existing bags are skipped). With ``--driver
+lics`` (or ``--model PATH``, which implies it) the LiCS model drives while the expert labels every step
+(DAgger-style). The expert, the driver and the output folder are checked before the first trial. Prints a
+JSON summary (attempts by outcome, bags written, trials per minute).
 """
 
 from __future__ import annotations
@@ -18,7 +14,15 @@ import logging
 import os
 import sys
 
-__all__ = ["add_arguments", "run"]
+from lics.commands.common import UserError, check_model, check_output_dir, parse_options
+
+__all__ = ["EXAMPLES", "add_arguments", "run"]
+
+EXAMPLES = """
+  lics worlds generate --out data/worlds --count 100 && lics record --worlds data/worlds --split all --out data/demos
+  lics record --expert fsmt --noise 0.25 --worlds ../shared/barn --split train --trials 2 --workers 2 --out data/demos
+  lics record --worlds data/worlds --split 0-9 --model models/lics.pt --keep-failed --out data/dagger
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,33 +48,60 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--driver", default="",
                         help="policy that drives while the expert labels (DAgger-style), e.g. lics")
     parser.add_argument("--driver-opt", action="append", default=[], metavar="KEY=VALUE",
-                        help="driver option (repeatable), e.g. model=models/lics.pt")
+                        help="driver option (repeatable), e.g. recovery=false")
+    parser.add_argument("--model", metavar="PATH",
+                        help="the driver's LiCS model (implies --driver lics); same as --driver-opt model=PATH")
     parser.add_argument("--keep-failed", action="store_true",
                         help="keep the bags of collided / timed-out trials too (useful with --driver)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
-    from lics.commands.sim import parse_options
-    from lics.data.record import RecordConfig, RecordError, record
+    from lics.data.record import RecordConfig, RecordError, _make_driver, _make_expert, record
+    from lics.planning.base import make_planner
     from lics.world import WorldError, split_indices
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
+        driver, driver_options = args.driver, parse_options(args.driver_opt, "--driver-opt")
+        if args.model:
+            if driver and driver != "lics":
+                raise UserError("--model %s: a LiCS model, but --driver is %r" % (args.model, driver))
+            driver = "lics"
+            driver_options["model"] = args.model
+        if driver == "lics" and "model" in driver_options:
+            check_model(str(driver_options["model"]), "--model" if args.model else "--driver-opt model")
         config = RecordConfig(
             expert=args.expert, noise=args.noise, max_v=args.max_v, max_w=args.max_w, lookahead=args.lookahead,
             planner=args.planner, trials=args.trials, max_attempts=args.max_attempts, seed=args.seed,
             timeout=args.timeout, compression=args.compression, expert_options=parse_options(args.opt),
-            driver=args.driver, driver_options=parse_options(args.driver_opt), keep_failed=args.keep_failed,
+            driver=driver, driver_options=driver_options, keep_failed=args.keep_failed,
         ).check()
         indices = split_indices(args.split, args.worlds)
+        _check_policy(lambda: _make_expert(config), "--expert", args.expert)
+        if driver:
+            _check_policy(lambda: _make_driver(config), "--driver", driver)
+        _check_policy(lambda: make_planner(args.planner), "--planner", args.planner)
+        check_output_dir(args.out, "--out")
+    except UserError:
+        raise
+    except (RecordError, WorldError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    try:
         summary = record(args.worlds, indices, args.out, config, workers=max(1, args.workers),
                          progress=not args.no_progress)
-    except (RecordError, WorldError, ValueError) as exc:
-        print("lics record: %s" % exc, file=sys.stderr)
-        return 2
+    except RecordError as exc:
+        raise UserError(str(exc)) from None
     except KeyboardInterrupt:
         print("lics record: interrupted; finished bags are kept, re-run to continue", file=sys.stderr)
         return 130
     print(json.dumps(summary, indent=1, sort_keys=True))
     return 0 if not summary["world_errors"] else 1
+
+
+def _check_policy(build, option: str, value: str) -> None:
+    """Builds the expert / driver / planner once, so a bad name or option fails before the first world."""
+    try:
+        build()
+    except (ValueError, TypeError, RuntimeError, ImportError) as exc:
+        raise UserError("%s %s: %s; nothing was recorded" % (option, value, exc)) from None

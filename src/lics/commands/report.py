@@ -1,11 +1,5 @@
 """``lics report``: merge ``lics bench`` result folders into the paper's tables, plots and the model card.
 
-Examples::
-
-    lics report --results build/bench/static build/bench/astar --out build/bench/report
-    lics report --results runs/static runs/mlp runs/sigma0 --label runs/mlp=lics_mlp --label runs/sigma0=lics_sigma0 \\
-        --out runs/report --model-card models/MODEL_CARD.md --section results
-
 Writes ``OUT/report.json`` (every number of every table), ``OUT/tables.md``, ``OUT/speed_sweep.png`` (success,
 time and score against max speed, one line per policy) and ``OUT/trajectories.png`` (example trajectories, re-run
 from their recorded seeds and checked against the recorded outcome). With ``--model-card`` the text between
@@ -23,11 +17,27 @@ import shlex
 import sys
 from typing import List, Optional
 
-__all__ = ["add_arguments", "command_line", "run"]
+from lics.commands.common import UserError, check_output_dir
+
+__all__ = ["EXAMPLES", "add_arguments", "command_line", "run"]
+
+EXAMPLES = """
+  lics report --results build/bench/static build/bench/astar --out build/bench/report
+  lics report --results runs/static runs/mlp --label runs/mlp=lics_mlp --out runs/report \\
+      --model-card models/MODEL_CARD.md --section results
+"""
 
 
 def _csv(s: str) -> List[str]:
     return [x.strip() for x in s.split(",") if x.strip()]
+
+
+def _ints(text: str, option: str) -> List[int]:
+    try:
+        return [int(w) for w in _csv(text)]
+    except ValueError:
+        raise UserError("%s %r: expected comma-separated world indices, e.g. %s 0,5,12"
+                        % (option, text, option)) from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -108,12 +118,13 @@ def run(args: argparse.Namespace) -> int:
         ).check()
         if args.readme and not args.model_card:
             raise ReportError("--readme goes with --model-card")
+        check_output_dir(args.out, "--out")
         records, sources = load_results(args.results, parse_labels(args.label))
         grid = None
         if not args.no_grid:
             grid = {
                 "policies": _csv(args.grid_policies) if args.grid_policies else None,
-                "worlds": [int(w) for w in _csv(args.grid_worlds)] if args.grid_worlds else None,
+                "worlds": _ints(args.grid_worlds, "--grid-worlds") if args.grid_worlds else None,
                 "speed": args.grid_speed,
                 "planner": args.grid_planner,
                 "world_dir": args.worlds,
@@ -133,9 +144,10 @@ def run(args: argparse.Namespace) -> int:
             readme=args.readme,
             readme_tables=tuple(_csv(args.readme_tables)),
         )
+    except UserError:
+        raise
     except (ReportError, ValueError, OSError) as exc:
-        print("lics report: %s" % exc, file=sys.stderr)
-        return 2
+        raise UserError(str(exc)) from None
     with open(report["files"]["tables"]) as f:
         sys.stdout.write(f.read())
     print("\nwrote %s" % ", ".join(sorted(report["files"].values())))

@@ -359,6 +359,7 @@ class DemoDataset:
         bag_index: (N,) int32 index into ``bags``.
         bags: per bag: name, world, expert, noise σ, max speeds, samples, label topic (plain dicts).
         spec: the input spec the samples were built with.
+        skipped_bags: the unreadable bags that were left out: ``{"bag": path, "error": message}``.
     """
 
     scans: np.ndarray
@@ -368,6 +369,7 @@ class DemoDataset:
     bag_index: np.ndarray
     bags: List[Dict[str, Any]]
     spec: InputSpec
+    skipped_bags: List[Dict[str, str]] = field(default_factory=list)
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
@@ -432,6 +434,7 @@ class DemoDataset:
                                   "--beams/--laser-clip/--lookahead" % (i, asdict(p.spec), asdict(spec)))
         if len(parts) == 1:
             return parts[0]
+        skipped = [s for p in parts for s in p.skipped_bags]
         names = list(names) if names is not None else [str(i) for i in range(len(parts))]
         bags: List[Dict[str, Any]] = []
         index = []
@@ -441,14 +444,15 @@ class DemoDataset:
         return cls(scans=np.concatenate([p.scans for p in parts]), goals=np.concatenate([p.goals for p in parts]),
                    actions=np.concatenate([p.actions for p in parts]),
                    velocities=np.concatenate([p.velocities for p in parts]), bag_index=np.concatenate(index),
-                   bags=bags, spec=spec)
+                   bags=bags, spec=spec, skipped_bags=skipped)
 
     def save(self, path: str, key: str = "") -> None:
         """Writes the cache ``.npz`` (write-then-rename)."""
         d = os.path.dirname(os.path.abspath(path))
         os.makedirs(d, exist_ok=True)
         tmp = path + ".part.npz"
-        info = {"bags": self.bags, "spec": asdict(self.spec), "key": key, "reader_version": READER_VERSION}
+        info = {"bags": self.bags, "spec": asdict(self.spec), "key": key, "reader_version": READER_VERSION,
+                "skipped_bags": self.skipped_bags}
         np.savez(tmp, scans=self.scans, goals=self.goals, actions=self.actions, velocities=self.velocities,
                  bag_index=self.bag_index, info=np.array(json.dumps(info)))
         os.replace(tmp, path)
@@ -460,7 +464,7 @@ class DemoDataset:
             with np.load(path, allow_pickle=False) as z:
                 info = json.loads(str(z["info"]))
                 ds = cls(z["scans"], z["goals"], z["actions"], z["velocities"], z["bag_index"], info["bags"],
-                         InputSpec(**info["spec"]))
+                         InputSpec(**info["spec"]), list(info.get("skipped_bags") or []))
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise ReaderError("%s is not a readable LiCS dataset file: %s" % (path, exc)) from None
         return ds, str(info.get("key", ""))
@@ -496,22 +500,31 @@ def _bag_info(s: BagSamples, root: str) -> Dict[str, Any]:
 
 
 def read_bags(paths: Sequence[str], config: ReaderConfig = ReaderConfig(), root: str = "", workers: int = 1,
-              skip_bad: bool = False, progress: bool = False) -> DemoDataset:
+              strict: bool = False, progress: bool = False, skip_bad: Optional[bool] = None) -> DemoDataset:
     """Reads bags into one :class:`DemoDataset`.
+
+    An unreadable bag (truncated, corrupt, a required topic missing, no usable sample) is skipped with a warning
+    that names it; the dataset's ``skipped_bags`` lists them and one warning gives the count.
 
     Args:
         paths: bag files.
         config: reader settings.
         root: names in ``bags`` are relative to it.
         workers: processes (bags are independent).
-        skip_bad: log and skip unreadable bags instead of raising.
+        strict: raise on the first unreadable bag instead of skipping it.
         progress: a tqdm bar on stderr.
+        skip_bad: older spelling of ``not strict`` (when given, it wins).
+
+    Raises:
+        ReaderError: no bag gave samples, or (``strict``) a bag is unreadable.
     """
     config.check()
+    if skip_bad is not None:
+        strict = not skip_bad
     if not paths:
         raise ReaderError("no bags to read")
     jobs = [(p, config) for p in paths]
-    reader = _SafeReader(skip_bad)
+    reader = _SafeReader(not strict)
     if workers > 1 and len(jobs) > 1:
         import multiprocessing as mp
 
@@ -519,10 +532,14 @@ def read_bags(paths: Sequence[str], config: ReaderConfig = ReaderConfig(), root:
             results = _consume(pool.imap(reader, jobs, chunksize=4), len(jobs), progress)
     else:
         results = _consume(map(reader, jobs), len(jobs), progress)
-    errors = [r for r in results if isinstance(r, str)]
+    skipped = [{"bag": str(p), "error": r} for p, r in zip(paths, results) if isinstance(r, str)]
     good = [r for r in results if isinstance(r, BagSamples)]
     if not good:
-        raise ReaderError("none of the %d bags gave samples: %s" % (len(jobs), "; ".join(errors[:3])))
+        raise ReaderError("none of the %d bags gave samples: %s" % (len(jobs), "; ".join(
+            s["error"] for s in skipped[:3])))
+    if skipped:
+        log.warning("skipped %d of %d bags (unreadable, named above); %d bags read%s", len(skipped), len(jobs),
+                    len(good), "" if strict else "; --strict makes this an error")
     h = config.spec.beams
     return DemoDataset(
         scans=np.concatenate([r.scans for r in good]).reshape(-1, h),
@@ -532,6 +549,7 @@ def read_bags(paths: Sequence[str], config: ReaderConfig = ReaderConfig(), root:
         bag_index=np.concatenate([np.full(len(r), i, dtype=np.int32) for i, r in enumerate(good)]),
         bags=[_bag_info(r, root) for r in good],
         spec=config.spec,
+        skipped_bags=skipped,
     )
 
 
@@ -547,7 +565,7 @@ class _SafeReader:
         except ReaderError as exc:
             if not self.skip_bad:
                 raise
-            log.warning("skipping %s", exc)
+            log.warning("skipping an unreadable bag: %s", exc)
             return str(exc)
 
 
@@ -570,7 +588,8 @@ def cache_key(paths: Sequence[str], config: ReaderConfig) -> str:
 
 
 def load_dataset(data: str, config: ReaderConfig = ReaderConfig(), cache: Optional[str] = "auto",
-                 workers: int = 1, skip_bad: bool = False, progress: bool = False) -> DemoDataset:
+                 workers: int = 1, strict: bool = False, progress: bool = False,
+                 skip_bad: Optional[bool] = None) -> DemoDataset:
     """A dataset from a ``.npz`` cache file, a bag, or a directory of bags (cached).
 
     Args:
@@ -578,9 +597,12 @@ def load_dataset(data: str, config: ReaderConfig = ReaderConfig(), cache: Option
         config: reader settings (ignored for a ``.npz``, which carries its own spec).
         cache: ``auto`` = ``DIR/.cache/dataset-KEY.npz``; a path; or ``None`` for no cache.
         workers: reader processes.
-        skip_bad: skip unreadable bags (logged) instead of failing.
+        strict: fail on an unreadable bag instead of skipping it (see :func:`read_bags`).
         progress: a progress bar.
+        skip_bad: older spelling of ``not strict`` (when given, it wins).
     """
+    if skip_bad is not None:
+        strict = not skip_bad
     if str(data).endswith(".npz"):
         return DemoDataset.load(data)[0]
     paths = find_bags(data)
@@ -592,11 +614,14 @@ def load_dataset(data: str, config: ReaderConfig = ReaderConfig(), cache: Option
         cache = os.path.join(root, ".cache", "dataset-%s.npz" % key[:16]) if os.path.isdir(data) else None
     if cache and os.path.exists(cache):
         ds, got = DemoDataset.load(cache)
-        if got == key:
+        if got == key and not (strict and ds.skipped_bags):
             log.info("dataset: %d samples from cache %s", len(ds), cache)
+            if ds.skipped_bags:
+                log.warning("the cached dataset %s leaves out %d unreadable bags: %s", cache, len(ds.skipped_bags),
+                            ", ".join(s["bag"] for s in ds.skipped_bags[:5]))
             return ds
         log.info("dataset cache %s is stale; re-reading %d bags", cache, len(paths))
-    ds = read_bags(paths, config, root=root, workers=workers, skip_bad=skip_bad, progress=progress)
+    ds = read_bags(paths, config, root=root, workers=workers, strict=strict, progress=progress)
     if cache:
         try:
             ds.save(cache, key=key)
