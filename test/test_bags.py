@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import os
 
@@ -213,7 +214,7 @@ def test_empty_plan_gives_no_sample_and_a_clear_error(tmp_path):
         read_bag(path)
 
 
-def test_corrupt_truncated_and_incomplete_bags_give_clear_errors(tmp_path):
+def test_corrupt_truncated_and_incomplete_bags_give_clear_errors(tmp_path, caplog):
     good = str(tmp_path / "good.bag")
     write_trial_bag(good, _steps(), _meta())
     data = open(good, "rb").read()
@@ -243,11 +244,17 @@ def test_corrupt_truncated_and_incomplete_bags_give_clear_errors(tmp_path):
         read_bag(noodom)
     with pytest.raises(ReaderError, match="missing.bag: no such bag"):
         read_bag(str(tmp_path / "missing.bag"))
-    # a folder with one bad bag: fail by default, or skip it
+    # a folder with one bad bag: skip it by default (named in the warning, counted), or fail with strict
     with pytest.raises(ReaderError, match="truncated.bag"):
-        read_bags([good, trunc])
-    ds = read_bags([good, trunc], skip_bad=True)
-    assert len(ds.bags) == 1
+        read_bags([good, trunc], strict=True)
+    with caplog.at_level(logging.WARNING, logger="lics.data.reader"):
+        ds = read_bags([good, trunc])
+    assert len(ds.bags) == 1 and [s["bag"] for s in ds.skipped_bags] == [trunc]
+    assert "truncated.bag" in ds.skipped_bags[0]["error"] and "truncated.bag" in caplog.text
+    assert "skipped 1 of 2 bags" in caplog.text
+    assert len(read_bags([good, trunc], skip_bad=True).bags) == 1  # the older spelling still works
+    with pytest.raises(ReaderError, match="none of the 1 bags gave samples"):
+        read_bags([trunc])
 
 
 def test_writer_is_atomic_and_refuses_lz4(tmp_path):

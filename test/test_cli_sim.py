@@ -14,6 +14,12 @@ from lics.commands.sim import parse_options
 LINE = re.compile(r"^\d+ [01] [01] [01] \d+\.\d{4} \d+\.\d{4}$")
 
 
+@pytest.fixture(autouse=True)
+def _cache(tmp_path, monkeypatch):
+    """``lics sim`` writes generated worlds and pictures to the cache folder: keep it in tmp_path."""
+    monkeypatch.setenv("LICS_CACHE", str(tmp_path / "cache"))
+
+
 def test_worlds_generate_info_list_and_sim(tmp_path, capsys):
     out = tmp_path / "worlds"
     assert main(["worlds", "generate", "--out", str(out), "--count", "2", "--seed", "4"]) == 0
@@ -35,23 +41,25 @@ def test_worlds_generate_info_list_and_sim(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000
 
     # the same world without the folder: generate_world(seed + N)
-    assert main(["sim", "--world", "1", "--seed", "4", "--max-v", "1.4"]) == 0
+    assert main(["sim", "--world", "1", "--seed", "4", "--policy", "goal", "--max-v", "1.4", "--no-png"]) == 0
     assert capsys.readouterr().out.strip() == line
 
 
 def test_sim_errors(tmp_path, capsys):
-    assert main(["sim", "--worlds", str(tmp_path), "--world", "3"]) == 1
+    assert main(["sim", "--worlds", str(tmp_path), "--world", "3", "--policy", "goal"]) == 2
     assert "unknown world index 3" in capsys.readouterr().err
-    assert main(["sim", "--policy", "nope"]) == 1
+    assert main(["sim", "--policy", "nope"]) == 2
     assert "unknown policy" in capsys.readouterr().err
-    assert main(["sim", "--max-v", "3.0"]) == 1
+    assert main(["sim", "--policy", "goal", "--max-v", "3.0"]) == 2
     assert "exceed" in capsys.readouterr().err
 
 
 def test_sim_json(capsys):
-    assert main(["sim", "--world", "0", "--json", "--max-v", "1.0", "--timeout", "3"]) == 0
+    assert main(["sim", "--world", "0", "--policy", "goal", "--json", "--max-v", "1.0", "--timeout", "3",
+                 "--no-png"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["world_idx"] == 0 and res["outcome"] in ("success", "collision", "timeout")
+    assert res["line"].startswith("0 ") and len(res["trajectory_sha1"]) == 40 and res["safety"] is False
 
 
 def test_parse_options():

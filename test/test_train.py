@@ -126,4 +126,4 @@ def test_train_and_dataset_cli(demo_dir, tmp_path, capsys):
     assert summary["data"]["samples"] == 2 * info["samples"] and data["bags"] == 8
     assert data["val_worlds"] and all(w.startswith("world_") for w in data["val_worlds"])
     assert main(["train", "--data", str(tmp_path / "nothing"), "--out", out, "--no-progress"]) == 2
-    assert "no such directory" in capsys.readouterr().err
+    assert "--data %s: no such file or folder" % (tmp_path / "nothing") in capsys.readouterr().err

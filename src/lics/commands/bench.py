@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
                                 % (args.model, args.policy))
             policy_options.setdefault("lics", {})["model"] = args.model
         if "model" in policy_options.get("lics", {}):
-            check_model(str(policy_options["lics"]["model"]), "--model" if args.model else "--policy-opt lics:model")
+            check_model(str(policy_options["lics"]["model"]), "--model" if args.model else "--policy-opt lics:model=")
         check_output_dir(args.out, "--out")
         limit = args.limit
         trials = args.trials

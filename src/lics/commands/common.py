@@ -168,6 +168,8 @@ def check_input_file(path: str, option: str, hint: str = "") -> str:
 def check_model(path: str, option: str = "--model") -> str:
     """The LiCS model file ``path`` (a relative path is also looked up in the package root), checked to exist.
 
+    ``option`` ending in ``=`` (``--policy-opt lics:model=``) is written right before the path.
+
     Raises:
         UserError: no such file (the message names ``option`` and ``path``).
     """
@@ -176,5 +178,6 @@ def check_model(path: str, option: str = "--model") -> str:
     found = resolve_model_path(str(path))
     if not os.path.isfile(found):
         what = "is a folder" if os.path.isdir(found) else "no such file"
-        raise UserError("%s %s: %s (the shipped model is models/lics.pt); nothing was run" % (option, path, what))
+        shown = option + str(path) if option.endswith("=") else "%s %s" % (option, path)
+        raise UserError("%s: %s (the shipped model is models/lics.pt); nothing was run" % (shown, what))
     return found

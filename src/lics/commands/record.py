@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
             driver = "lics"
             driver_options["model"] = args.model
         if driver == "lics" and "model" in driver_options:
-            check_model(str(driver_options["model"]), "--model" if args.model else "--driver-opt model")
+            check_model(str(driver_options["model"]), "--model" if args.model else "--driver-opt model=")
         config = RecordConfig(
             expert=args.expert, noise=args.noise, max_v=args.max_v, max_w=args.max_w, lookahead=args.lookahead,
             planner=args.planner, trials=args.trials, max_attempts=args.max_attempts, seed=args.seed,

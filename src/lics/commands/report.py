@@ -118,13 +118,14 @@ def run(args: argparse.Namespace) -> int:
         ).check()
         if args.readme and not args.model_card:
             raise ReportError("--readme goes with --model-card")
+        grid_worlds = _ints(args.grid_worlds, "--grid-worlds") if args.grid_worlds else None
         check_output_dir(args.out, "--out")
         records, sources = load_results(args.results, parse_labels(args.label))
         grid = None
         if not args.no_grid:
             grid = {
                 "policies": _csv(args.grid_policies) if args.grid_policies else None,
-                "worlds": _ints(args.grid_worlds, "--grid-worlds") if args.grid_worlds else None,
+                "worlds": grid_worlds,
                 "speed": args.grid_speed,
                 "planner": args.grid_planner,
                 "world_dir": args.worlds,

@@ -71,14 +71,14 @@ def _policy_and_options(args: argparse.Namespace) -> Dict[str, Any]:
         print("lics sim: --opt KEY=VALUE is deprecated; use --policy-opt %s:KEY=VALUE" % policy, file=sys.stderr)
     opts = parse_policy_options(list(args.opt), [policy], "--opt").get(policy, {})
     opts.update(parse_policy_options(args.policy_opt, [policy]).get(policy, {}))
-    given = "--policy-opt model=" if "model" in opts else ""
+    given = "--policy-opt %s:model=" % policy if "model" in opts else ""
     if args.model is not None:
         if policy != "lics":
             raise UserError("--model %s: a LiCS model, but --policy is %r; use --policy lics" % (args.model, policy))
         opts["model"] = args.model
-        given = "--model "
+        given = "--model"
     if policy == "lics" and "model" in opts:
-        check_model(str(opts["model"]), given.strip() or "--model")
+        check_model(str(opts["model"]), given or "--model")
     return {"policy": policy, "options": opts}
 
 
