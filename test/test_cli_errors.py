@@ -10,6 +10,7 @@ import re
 
 import pytest
 
+from lics import policies
 from lics.barn import TrialConfig, run_trial
 from lics.cli import COMMANDS, build_parser, main
 from lics.data.schema import BagMeta
@@ -19,7 +20,6 @@ from lics.policies import GoalSeeker, make_policy, register_policy
 from lics.types import STOP
 from lics.world import generate_world
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 UNWRITABLE = "/proc/lics-no-such-dir"  # not even root can create a folder in /proc
 
 
@@ -150,7 +150,8 @@ class FaultyPolicy(GoalSeeker):
         return super().act(obs)
 
 
-def test_sim_exits_non_zero_when_the_model_faulted(capsys):
+def test_sim_exits_non_zero_when_the_model_faulted(capsys, monkeypatch):
+    monkeypatch.setattr(policies, "_REGISTRY", dict(policies._REGISTRY))  # registered for this test only
     register_policy("faulty", "%s:FaultyPolicy" % __name__)
     assert main(["sim", "--policy", "faulty", "--timeout", "2", "--no-png"]) == 1
     captured = capsys.readouterr()
