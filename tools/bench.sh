@@ -16,7 +16,7 @@
 #   4. lics report (tables, report.json, plots)           -> build/bench/report
 #   With BARN_DIR=../shared/barn (any BARN folder) the worlds are the first FAST_WORLDS of its test50 split.
 #
-# FULL variant (`FULL=1 make bench`; the issue-7 experiments of the model card, hours on a laptop):
+# FULL variant (`FULL=1 make bench`; the experiments of the model card, hours on a laptop):
 #   BARN test50 (BARN_DIR, default ../shared/barn), 3 trials per world and setting:
 #     Table I    static plan, 1.2 1.4 1.6 1.8 2.0 m/s, fsmt dwa        -> build/bench/full/static
 #                and lics (safety filter on)                           -> build/bench/full/lics_static

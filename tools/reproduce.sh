@@ -1,4 +1,4 @@
-# tools/reproduce.sh — the whole issue-7 pipeline: demonstrations → models → ONNX → full benchmark → model card.
+# tools/reproduce.sh — the whole pipeline: demonstrations → models → ONNX → full benchmark → model card.
 #
 #   bash tools/reproduce.sh                   # from the repository root, after `make setup`
 #   BARN_DIR=/data/barn WORKERS=16 bash tools/reproduce.sh

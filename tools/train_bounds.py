@@ -1,4 +1,4 @@
-"""tools/train_bounds.py — how fast the default model can train on this machine, against #5's 3,000 samples/s.
+"""tools/train_bounds.py — how fast the default model can train on the host it runs on, against a target of 3,000 samples/s.
 
 Times the training step of ``lics perf`` (``lics.learning.perf.measure_training``: default Transformer, AdamW,
 dropout, gradient clipping, synthetic data) in fresh processes, the set repeated in interleaved rounds so a busy

@@ -249,7 +249,7 @@ def run_task(task: TrialTask) -> Dict[str, Any]:
     planner = make_planner(task.planner, **task.planner_options)
     safety = None
     if task.safety:
-        from lics.safety import SafetyCheck  # engineer D's module, imported only when asked for
+        from lics.safety import SafetyCheck  # imported only when a benchmark asks for the filter
 
         safety = SafetyCheck()
     cfg = TrialConfig(

@@ -88,7 +88,7 @@ def measure(quick: bool = False, policy: Optional[str] = None, duration: Optiona
 def host_jitter(seconds: float = 10.0) -> Dict[str, Any]:
     """The floor under any latency here: how late a bare ``time.sleep(1 ms)`` wakes up on this host.
 
-    On the 2-core development VM an otherwise idle Python process oversleeps by more than 20 ms about once a
+    On a 2-core virtual machine an otherwise idle Python process oversleeps by more than 20 ms about once a
     second (up to ~70 ms): the hypervisor's scheduling, not ROS. A chain of three processes (probe, lics_node,
     nodelet) meets such stalls in a few per cent of its periods, which bounds the p99 this host can show.
     """
