@@ -173,9 +173,11 @@ def check_model(path: str, option: str = "--model") -> str:
     Raises:
         UserError: no such file (the message names ``option`` and ``path``).
     """
-    from lics.learning.policy import resolve_model_path
-
-    found = resolve_model_path(str(path))
+    found = str(path)
+    if not (os.path.isabs(found) or os.path.exists(found)):  # as lics.learning.policy.resolve_model_path, torch-free
+        in_package = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", found)
+        if os.path.exists(in_package):
+            found = os.path.abspath(in_package)
     if not os.path.isfile(found):
         what = "is a folder" if os.path.isdir(found) else "no such file"
         shown = option + str(path) if option.endswith("=") else "%s %s" % (option, path)

@@ -1,7 +1,8 @@
 """``lics perf``: micro-benchmarks of every component, merged into one JSON object.
 
-Each of ``lics.sim.perf``, ``lics.planning.perf``, ``lics.experts.perf``, ``lics.learning.perf`` and
-``lics.ros.perf`` that can be imported contributes the dict its ``measure(quick)`` returns; a module that is
+Each of ``lics.sim.perf``, ``lics.planning.perf``, ``lics.experts.perf``, ``lics.learning.perf`` (torch),
+``lics.inference.perf`` (the run time, no torch) and ``lics.ros.perf`` that can be imported contributes the dict
+its ``measure(quick)`` returns; a module that is
 missing (ImportError) is skipped, one whose benchmark fails adds ``"<module>_error"`` instead of aborting.
 The machine (CPU model, core count, Python and numpy versions) is recorded with the numbers. The LiCS
 inference numbers use ``--model`` (default ``models/lics.pt``; a randomly initialised network of the default
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import json
 import os
 import platform
@@ -27,7 +29,8 @@ EXAMPLES = """
   lics perf --only lics.learning.perf --model models/lics_mlp.pt
 """
 
-PERF_MODULES = ["lics.sim.perf", "lics.planning.perf", "lics.experts.perf", "lics.learning.perf", "lics.ros.perf"]
+PERF_MODULES = ["lics.sim.perf", "lics.planning.perf", "lics.experts.perf", "lics.learning.perf", "lics.inference.perf",
+                "lics.ros.perf"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,8 +54,13 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine() or "unknown"
 
 
-def measure_all(quick: bool = False, modules: Optional[List[str]] = None) -> Dict[str, Any]:
-    """Runs every importable perf module and merges their results with the machine description."""
+def measure_all(
+    quick: bool = False, modules: Optional[List[str]] = None, model: Optional[str] = None
+) -> Dict[str, Any]:
+    """Runs every importable perf module and merges their results with the machine description.
+
+    ``model`` (a LiCS model path) goes to every module whose ``measure`` takes a ``model`` argument.
+    """
     import numpy as np
 
     out: Dict[str, Any] = {
@@ -72,7 +80,8 @@ def measure_all(quick: bool = False, modules: Optional[List[str]] = None) -> Dic
             continue
         t = time.perf_counter()
         try:
-            res = mod.measure(quick)
+            takes_model = "model" in inspect.signature(mod.measure).parameters
+            res = mod.measure(quick, model=model) if (model and takes_model) else mod.measure(quick)
         except Exception as exc:  # one broken benchmark must not hide the others
             out["%s_error" % name] = "%s: %s" % (type(exc).__name__, exc)
             continue
@@ -91,14 +100,16 @@ def run(args: argparse.Namespace) -> int:
     for name in args.only or []:
         if name not in PERF_MODULES:
             raise UserError("--only %s: not a perf module; use one of %s" % (name, ", ".join(PERF_MODULES)))
+    path = None
     if getattr(args, "model", None):
         path = check_model(args.model, "--model")
-        try:
+        try:  # lics.learning.perf (torch) reads its checkpoint from a module constant
             import lics.learning.perf as learning_perf
-        except ImportError as exc:
-            raise UserError("--model %s: lics.learning.perf cannot be imported (%s)" % (args.model, exc)) from None
-        learning_perf.DEFAULT_CHECKPOINT = path
-    res = measure_all(args.quick, args.only)
+
+            learning_perf.DEFAULT_CHECKPOINT = path
+        except ImportError:  # the torch-free run time: only lics.inference.perf times a model
+            pass
+    res = measure_all(args.quick, args.only, model=path)
     text = json.dumps(res, sort_keys=False)
     if args.out:
         with open(args.out, "w") as f:
