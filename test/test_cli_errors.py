@@ -46,6 +46,8 @@ def _one_line_error(capsys, *needles: str) -> str:
         (["sim", "--policy", "fsmt", "--policy-opt", "fsmt:nosuch=1"], ["nosuch"]),
         (["sim", "--policy", "goal", "--policy-opt", "dwa:x=1"], ["--policy-opt 'dwa:x=1'", "not run"]),
         (["sim", "--policy", "goal", "--out", UNWRITABLE + "/out.txt"], ["--out", UNWRITABLE]),
+        (["sim", "--world", "-1"], ["--world -1"]),
+        (["train", "--data", "DATA", "--out", "OUT/m.pt", "--model-opt", "d_model=abc"], ["--model-opt d_model=abc"]),
         (["bench", "--speeds", "abc", "--out", "OUT"], ["--speeds 'abc'", "not a number"]),
         (["bench", "--policy", "lics", "--model", "/nonexistent.pt", "--out", "OUT"], ["--model /nonexistent.pt"]),
         (["bench", "--policy", "fsmt", "--model", "models/lics.pt", "--out", "OUT"], ["does not run lics"]),

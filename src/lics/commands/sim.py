@@ -113,6 +113,8 @@ def run(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     policy_name = args.policy or "lics"
+    if args.world < 0:
+        raise UserError("--world %d: a world index is >= 0" % args.world)
     try:
         chosen = _policy_and_options(args)
         safety_on = args.safety == "on" or (args.safety == "auto" and policy_name == "lics")

@@ -68,8 +68,14 @@ def run(args: argparse.Namespace) -> int:
                 raise UserError("--data %s: no such file or folder" % d)
         opts = parse_options(args.model_opt, "--model-opt")
         if "mlp_hidden" in opts and isinstance(opts["mlp_hidden"], str):
-            opts["mlp_hidden"] = tuple(int(x) for x in opts["mlp_hidden"].split("x"))
-        mc = ModelConfig.from_dict({**ModelConfig(arch=args.arch).to_dict(), **opts})
+            try:
+                opts["mlp_hidden"] = tuple(int(x) for x in opts["mlp_hidden"].split("x"))
+            except ValueError:
+                raise UserError("--model-opt mlp_hidden=%s: expected sizes like 256x128" % opts["mlp_hidden"]) from None
+        try:
+            mc = ModelConfig.from_dict({**ModelConfig(arch=args.arch).to_dict(), **opts})
+        except TypeError as exc:  # a value of the wrong type, e.g. d_model=abc
+            raise UserError("--model-opt %s: %s" % (" ".join(args.model_opt), exc)) from None
         tc = TrainConfig(epochs=args.epochs, batch=args.batch, lr=args.lr, weight_decay=args.weight_decay,
                          schedule=args.schedule, val_frac=args.val_frac, split_by=args.split_by, seed=args.seed,
                          threads=args.threads, device=args.device).check()
