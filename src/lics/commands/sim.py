@@ -4,7 +4,7 @@ With no arguments it drives the shipped LiCS model (``models/lics.pt``, safety l
 --safety on``) at 1.4 m/s on generated world 0, and draws the trial to a PNG in the cache folder
 (``~/.cache/lics/sim/``; ``--png PATH`` chooses, ``--no-png`` skips). Without ``--worlds`` world N is
 ``generate_world(SEED + N)``, the same world ``lics worlds generate --seed SEED`` writes as world N; it is
-written to ``~/.cache/lics/worlds/seed_SEED/`` (reused by ``--worlds``). ``--seed`` also seeds the scan noise and
+written to ``~/.cache/lics/worlds/seed_SEED/`` (for ``--worlds``). ``--seed`` also seeds the scan noise and
 the execution noise.
 
 Exit status: 0 after a trial (whatever its outcome), 1 when the model faulted (non-finite output: the robot was
@@ -83,14 +83,13 @@ def _policy_and_options(args: argparse.Namespace) -> Dict[str, Any]:
 
 
 def _generated_world(seed: int, index: int):
-    """World ``index`` of ``lics worlds generate --seed SEED``, written once to the cache folder."""
-    from lics.world import WorldError, generate_world, generate_worlds, load_world
+    """World ``index`` of ``lics worlds generate --seed SEED``, (re)written to the cache folder.
+
+    Written on every call (0.1 s): a folder left by an older world generator never stands in for the current one.
+    """
+    from lics.world import generate_world, generate_worlds, load_world
 
     folder = cache_dir("worlds", "seed_%d" % seed)
-    try:
-        return load_world(folder, index), folder
-    except (WorldError, OSError):
-        pass
     try:
         generate_worlds(folder, 1, seed=seed + index, start_index=index)
         return load_world(folder, index), folder
