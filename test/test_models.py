@@ -295,3 +295,63 @@ def test_shipped_checkpoint_records_its_config():
     trained_on = {int(re.search(r"world_(\d+)_", name).group(1)) for name in data["bag_names"]}
     assert len(trained_on) == data["worlds"]
     assert not trained_on & set(range(0, 300, 6)), "test50 worlds leaked into training"
+
+
+# ------------------------------------------------------------------------------------ run-time artifact ---
+def test_nan_weights_with_a_recomputed_digest_are_refused_at_load(tmp_path):
+    from lics.learning.checkpoint import checkpoint_digest
+
+    path, _ = _save(tmp_path)
+    raw = torch.load(path, weights_only=True)
+    name = sorted(raw["state_dict"])[3]
+    raw["state_dict"][name][...] = float("nan")
+    raw["digest"] = checkpoint_digest(raw)  # re-signed: only the weights are wrong
+    torch.save(raw, path)
+    with pytest.raises(CheckpointError, match=r"m.pt has non-finite weights \(NaN or inf in %s\)" % re.escape(name)):
+        load_checkpoint(path)
+    with pytest.raises(CheckpointError, match="non-finite weights"):
+        export_runtime(path)
+
+
+def test_export_writes_an_artifact_the_run_time_verifies(tmp_path):
+    """``lics export`` output loads without torch objects, and a NaN planted in the ONNX graph (with the manifest's
+    sha256 recomputed, so only the probes can tell) is refused."""
+    import hashlib
+    import json
+
+    import onnx
+    from onnx import numpy_helper
+
+    from lics.inference.artifact import load_runtime_model
+
+    path, model = _save(tmp_path)
+    written = export_runtime(path)
+    desc, runner = load_runtime_model(path)
+    scan, goal = _inputs(1, seed=3)
+    assert np.allclose(runner.run(scan.numpy(), goal.numpy()), model(scan, goal).detach().numpy(), atol=1e-4)
+    assert desc.digest == load_checkpoint(path).digest
+    proto = onnx.load(written["onnx"])
+    init = max(proto.graph.initializer, key=lambda t: int(np.prod(t.dims)))
+    arr = numpy_helper.to_array(init).copy()
+    arr.flat[0] = np.nan
+    init.CopyFrom(numpy_helper.from_array(arr, init.name))
+    data = proto.SerializeToString()
+    with open(written["onnx"], "wb") as f:
+        f.write(data)
+    man = json.load(open(written["manifest"]))
+    man["onnx"]["sha256"] = hashlib.sha256(data).hexdigest()
+    json.dump(man, open(written["manifest"], "w"))
+    with pytest.raises(ArtifactError, match="not finite .*refusing it"):
+        load_runtime_model(path)
+
+
+def test_lics_train_writes_the_run_time_artifact_of_its_best_checkpoint(tmp_path):
+    from lics.inference.artifact import artifact_paths, file_sha256, read_manifest
+    from lics.learning.dataset import synthetic_dataset
+    from lics.learning.train import TrainConfig, train
+
+    out = str(tmp_path / "t.pt")
+    summary = train(synthetic_dataset(64), out, ModelConfig(), TrainConfig(epochs=1, batch=32))
+    man = read_manifest(artifact_paths(out)[2])
+    assert man["checkpoint"]["sha256"] == file_sha256(out) and summary["runtime"]["onnx"].endswith("t.onnx")
+    assert make_policy("lics", max_v=1.0, max_w=1.0, model=out).backend == "onnx"
