@@ -46,7 +46,9 @@ catkin_install_python(PROGRAMS
   nodes/barn_sim
   nodes/barn_trial
   nodes/global_planner
+  nodes/joy_driver
   nodes/joy_teleop
+  nodes/keyboard_teleop
   nodes/${PROJECT_NAME}_node
   nodes/noise_injector
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
@@ -82,4 +84,6 @@ if(CATKIN_ENABLE_TESTING)
   add_rostest(test/rostest/planner_action.test)
   add_rostest(test/rostest/node_io.test)
   add_rostest(test/rostest/record_fsmt.test)
+  add_rostest(test/rostest/record_gamepad.test)
+  add_rostest(test/rostest/record_keyboard.test)
 endif()

@@ -1,13 +1,22 @@
 <launch>
-  <!-- Joystick demonstrations: a PS4 pad (joy_node of the ROS `joy` package, not in Debian: install it on the
-       robot or set start_joy:=false and publish /joy yourself) -> joy_teleop -> the noise injector (sigma 0 by
-       default: the human's command is executed as it is) -> /cmd_vel, recorded with rosbag. The label of a
-       joystick bag is the executed /cmd_vel, counted only while the deadman (L1) is held (lics.data.reader).
+  <!-- Human demonstrations: a driver publishes /joy (PS4 layout) -> joy_teleop -> the noise injector (sigma 0 by
+       default: the human's command is executed as it is) -> /cmd_vel, recorded with rosbag. The label of such a
+       bag is the executed /cmd_vel, counted only while the deadman (L1) is held (lics.data.reader).
+       driver:=auto      the package's gamepad driver (joy_driver: /dev/input/jsN, no dependency), or the ROS joy
+                         package's joy_node when that is installed (Debian does not ship it)
+       driver:=lics      always the package's gamepad driver
+       driver:=joy_node  the ROS joy package's joy_node
+       driver:=keyboard  keyboard_teleop in this terminal (or in tty:=/dev/pts/N): w/a/s/d or arrows, held
+       start_joy:=false  no driver: publish /joy yourself
        On the real robot a real move_base provides the plan (set the goal in RViz); sim:=true runs the package's
-       simulator and global planner instead. -->
+       simulator, its global planner and barn_trial, which ends the recording when the trial ends. -->
   <arg name="sim" default="false" doc="drive in the package's simulator instead of the real robot"/>
-  <arg name="start_joy" default="true"/>
-  <arg name="joy_dev" default="/dev/input/js0"/>
+  <arg name="driver" default="auto" doc="auto | lics | joy_node | keyboard"/>
+  <arg name="start_joy" default="true" doc="start the driver (false: publish /joy yourself)"/>
+  <arg name="joy_dev" default="/dev/input/js0" doc="gamepad: /dev/input/jsN, a FIFO or file of js events, or /dev/input/eventN (evdev)"/>
+  <arg name="deadzone" default="0.05"/>
+  <arg name="autorepeat_rate" default="20.0" doc="Hz"/>
+  <arg name="tty" default="" doc="keyboard: the terminal to read (empty: this one)"/>
   <arg name="sigma" default="0.0"/>
   <arg name="max_v" default="2.0"/>
   <arg name="max_w" default="3.14"/>
@@ -17,6 +26,8 @@
   <arg name="worlds_dir" default=""/>
   <arg name="seed" default="0"/>
   <arg name="real_time_factor" default="1.0"/>
+  <arg name="timeout" default="100.0" doc="sim: trial time limit, s of simulated time"/>
+  <arg name="trial_required" default="true" doc="sim: the recording ends with the trial"/>
 
   <group if="$(arg sim)">
     <param name="/use_sim_time" value="true"/>
@@ -31,12 +42,13 @@
       <rosparam command="load" file="$(find lics)/config/global_planner.yaml"/>
       <param name="plan_topic" value="$(arg plan_topic)"/>
     </node>
-    <node pkg="lics" type="barn_trial" name="barn_trial" output="screen" required="true">
+    <node pkg="lics" type="barn_trial" name="barn_trial" output="screen" required="$(arg trial_required)">
       <param name="worlds_dir" value="$(arg worlds_dir)"/>
       <param name="world_idx" value="$(arg world_idx)"/>
       <param name="seed" value="$(arg seed)"/>
+      <param name="timeout" value="$(arg timeout)"/>
       <param name="metadata" value="true"/>
-      <param name="expert" value="joystick"/>
+      <param name="expert" value="$(eval 'keyboard' if arg('driver') == 'keyboard' else 'joystick')"/>
       <param name="noise_sigma" value="$(arg sigma)"/>
       <param name="max_v" value="$(arg max_v)"/>
       <param name="max_w" value="$(arg max_w)"/>
@@ -44,10 +56,23 @@
     </node>
   </group>
 
-  <node if="$(arg start_joy)" pkg="joy" type="joy_node" name="joy_node">
-    <param name="dev" value="$(arg joy_dev)"/>
-    <param name="autorepeat_rate" value="20.0"/>
-  </node>
+  <group if="$(arg start_joy)">
+    <node if="$(eval arg('driver') == 'joy_node')" pkg="joy" type="joy_node" name="joy_node">
+      <param name="dev" value="$(arg joy_dev)"/>
+      <param name="deadzone" value="$(arg deadzone)"/>
+      <param name="autorepeat_rate" value="$(arg autorepeat_rate)"/>
+    </node>
+    <node if="$(eval arg('driver') in ('auto', 'lics'))" pkg="lics" type="joy_driver" name="joy_node"
+          output="screen" args="$(eval '--prefer-joy-node' if arg('driver') == 'auto' else '')">
+      <param name="dev" value="$(arg joy_dev)"/>
+      <param name="deadzone" value="$(arg deadzone)"/>
+      <param name="autorepeat_rate" value="$(arg autorepeat_rate)"/>
+    </node>
+    <node if="$(eval arg('driver') == 'keyboard')" pkg="lics" type="keyboard_teleop" name="keyboard_teleop"
+          output="screen">
+      <param name="tty" value="$(arg tty)"/>
+    </node>
+  </group>
   <node pkg="lics" type="joy_teleop" name="joy_teleop" output="screen">
     <param name="max_v" value="$(arg max_v)"/>
     <param name="max_w" value="$(arg max_w)"/>
