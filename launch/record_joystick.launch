@@ -21,6 +21,7 @@
   <arg name="max_v" default="2.0"/>
   <arg name="max_w" default="3.14"/>
   <arg name="plan_topic" default="/move_base/GlobalPlanner/plan"/>
+  <arg name="planner" default="astar" doc="sim: astar | static"/>
   <arg name="bag" default="$(optenv ROS_HOME /tmp)/lics_joystick.bag"/>
   <arg name="world_idx" default="0"/>
   <arg name="worlds_dir" default=""/>
@@ -40,6 +41,7 @@
     </node>
     <node pkg="lics" type="global_planner" name="global_planner" output="screen">
       <rosparam command="load" file="$(find lics)/config/global_planner.yaml"/>
+      <param name="planner" value="$(arg planner)"/>
       <param name="plan_topic" value="$(arg plan_topic)"/>
     </node>
     <node pkg="lics" type="barn_trial" name="barn_trial" output="screen" required="$(arg trial_required)">
@@ -52,6 +54,7 @@
       <param name="noise_sigma" value="$(arg sigma)"/>
       <param name="max_v" value="$(arg max_v)"/>
       <param name="max_w" value="$(arg max_w)"/>
+      <param name="planner" value="$(arg planner)"/>
       <param name="label_topic" value="/cmd_vel"/>
     </node>
   </group>

@@ -1,7 +1,9 @@
 """``joy_teleop``: a PS4 pad on ``/joy`` → a velocity command, for joystick demonstrations.
 
 The mapping is the core's :func:`lics.experts.teleop.joy_to_action` (teleop_twist_joy's Jackal layout: left
-stick drives, right stick turns, L1 is the deadman, R1 turbo). The command is republished at ``rate`` Hz; it
+stick drives, right stick turns, L1 is the deadman, R1 turbo). A changed command goes out at once (so the
+executed command, a human demonstration's label, follows the pad within milliseconds) and is republished at
+``rate`` Hz; it
 is zero while the deadman is released and when no ``/joy`` arrived for ``joy_timeout`` s (a dropped pad must
 stop the robot).
 """
@@ -76,10 +78,16 @@ class JoyTeleopNode:  # pragma: no cover - needs a joystick
     def _on_joy(self, msg) -> None:
         from lics.experts.teleop import joy_to_action
 
+        from lics.ros.convert import action_to_twist
+
         action = joy_to_action(msg.axes, msg.buttons, self.teleop)
+        cmd = action if action is not None else STOP
         with self.lock:
-            self.cmd = action if action is not None else STOP
+            changed = cmd != self.cmd
+            self.cmd = cmd
             self.joy_time = time.monotonic()
+        if changed:  # at once, not at the next tick: the label of a demonstration follows the pad without lag
+            self.pub.publish(action_to_twist(cmd))
 
     def _on_timer(self, _event) -> None:
         from lics.ros.convert import action_to_twist
