@@ -29,22 +29,25 @@
   <arg name="real_time_factor" default="1.0"/>
   <arg name="timeout" default="100.0" doc="sim: trial time limit, s of simulated time"/>
   <arg name="trial_required" default="true" doc="sim: the recording ends with the trial"/>
+  <arg name="view" default="true" doc="keyboard: draw the driver's view (scan, local goal) in the terminal"/>
+  <!-- With the keyboard the terminal shows the driver's view: the other nodes log to files (~/.ros/log). -->
+  <arg name="node_output" value="$(eval 'log' if arg('driver') == 'keyboard' and arg('view') else 'screen')"/>
 
   <group if="$(arg sim)">
     <param name="/use_sim_time" value="true"/>
-    <node pkg="lics" type="barn_sim" name="barn_sim" output="screen" required="true">
+    <node pkg="lics" type="barn_sim" name="barn_sim" output="$(arg node_output)" required="true">
       <rosparam command="load" file="$(find lics)/config/barn_sim.yaml"/>
       <param name="worlds_dir" value="$(arg worlds_dir)"/>
       <param name="world_idx" value="$(arg world_idx)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="real_time_factor" value="$(arg real_time_factor)"/>
     </node>
-    <node pkg="lics" type="global_planner" name="global_planner" output="screen">
+    <node pkg="lics" type="global_planner" name="global_planner" output="$(arg node_output)">
       <rosparam command="load" file="$(find lics)/config/global_planner.yaml"/>
       <param name="planner" value="$(arg planner)"/>
       <param name="plan_topic" value="$(arg plan_topic)"/>
     </node>
-    <node pkg="lics" type="barn_trial" name="barn_trial" output="screen" required="$(arg trial_required)">
+    <node pkg="lics" type="barn_trial" name="barn_trial" output="$(arg node_output)" required="$(arg trial_required)">
       <param name="worlds_dir" value="$(arg worlds_dir)"/>
       <param name="world_idx" value="$(arg world_idx)"/>
       <param name="seed" value="$(arg seed)"/>
@@ -66,7 +69,7 @@
       <param name="autorepeat_rate" value="$(arg autorepeat_rate)"/>
     </node>
     <node if="$(eval arg('driver') in ('auto', 'lics'))" pkg="lics" type="joy_driver" name="joy_node"
-          output="screen" args="$(eval '--prefer-joy-node' if arg('driver') == 'auto' else '')">
+          output="$(arg node_output)" args="$(eval '--prefer-joy-node' if arg('driver') == 'auto' else '')">
       <param name="dev" value="$(arg joy_dev)"/>
       <param name="deadzone" value="$(arg deadzone)"/>
       <param name="autorepeat_rate" value="$(arg autorepeat_rate)"/>
@@ -74,20 +77,22 @@
     <node if="$(eval arg('driver') == 'keyboard')" pkg="lics" type="keyboard_teleop" name="keyboard_teleop"
           output="screen">
       <param name="tty" value="$(arg tty)"/>
+      <param name="view" value="$(arg view)"/>
+      <param name="plan_topic" value="$(arg plan_topic)"/>
     </node>
   </group>
-  <node pkg="lics" type="joy_teleop" name="joy_teleop" output="screen">
+  <node pkg="lics" type="joy_teleop" name="joy_teleop" output="$(arg node_output)">
     <param name="max_v" value="$(arg max_v)"/>
     <param name="max_w" value="$(arg max_w)"/>
     <param name="output_topic" value="/lics/teleop_cmd"/>
   </node>
-  <node pkg="lics" type="noise_injector" name="noise_injector" output="screen">
+  <node pkg="lics" type="noise_injector" name="noise_injector" output="$(arg node_output)">
     <param name="sigma" value="$(arg sigma)"/>
     <param name="max_v" value="$(arg max_v)"/>
     <param name="max_w" value="$(arg max_w)"/>
     <param name="input_topic" value="/lics/teleop_cmd"/>
     <param name="output_topic" value="/cmd_vel"/>
   </node>
-  <node pkg="rosbag" type="record" name="record" output="screen"
+  <node pkg="rosbag" type="record" name="record" output="$(arg node_output)"
         args="-O $(arg bag) /front/scan /odometry/filtered $(arg plan_topic) /cmd_vel /joy /lics/metadata"/>
 </launch>

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+import select
 import termios
 import threading
 import time
@@ -170,6 +171,41 @@ def test_quit_key_stops_and_restores_the_terminal():
         assert not thread.is_alive() and driver.quit
         assert got.last().buttons[L1] == 0
         assert termios.tcgetattr(slave) == before
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_driver_view_shows_the_scan_robot_and_goal():
+    from lics.teleop.view import render_view
+
+    ranges = [1.0] * 181  # a circle of returns 1 m around base_link, over ±90° (forward is up)
+    lines = render_view(ranges, -1.5708, 1.5708 / 90, mount_x=0.0, goal=(10.0, 10.0), width=41, height=21,
+                        cell=0.1, behind=5)
+    assert len(lines) == 21 and {len(line) for line in lines} == {41}
+    r0, c0 = 21 - 1 - 5, 20
+    assert lines[r0 - 5][c0] == "#"  # 1 m ahead: 5 rows of 0.2 m
+    assert lines[r0][c0 - 10] == "#" and lines[r0][c0 + 10] == "#"  # 1 m left and right: 10 columns of 0.1 m
+    assert lines[r0][c0] == "o" and lines[r0 - 1][c0] == "^"  # the footprint, its front up
+    stars = [(i, line.index("*")) for i, line in enumerate(lines) if "*" in line]
+    assert stars == [(5, 0)]  # 10 m ahead, 10 m left: on the left border, in its direction (rows are 2 cells tall)
+    assert not any("#" in line for line in lines[r0 + 2:])  # nothing behind the ±90° scan
+
+
+def test_driver_draws_the_view_in_its_terminal():
+    master, slave = os.openpty()
+    try:
+        driver = KeyboardDriver(KeyboardConfig(tty=os.ttyname(slave), rate=50.0, view_rate=20.0), lambda v: None,
+                                view=lambda: ["VIEW LINE"])
+        for _ in range(10):
+            driver.step()
+        out = b""
+        while True:
+            if not select.select([master], [], [], 0.05)[0]:
+                break
+            out += os.read(master, 65536)
+        assert b"\x1b[H" in out and b"VIEW LINE" in out and b"speed" in out
+        driver.close()
     finally:
         os.close(master)
         os.close(slave)

@@ -90,6 +90,10 @@ class RecordKeyboardTest(unittest.TestCase):
         kb.hold(b"w", 0.8)
         keys.on_key("w", 2.0)
         expected.append(teleop.command(*keys.value(2.0)))  # forward at 60 %
+        screen = kb._drain().decode("utf-8", "replace")
+        self.assertIn("oo^oo", screen, "no driver's view (the robot) in the terminal")
+        self.assertIn("command", screen, "no executed command in the driver's view")
+        self.assertNotIn("no view", screen)
         t_hangup = time.monotonic()
         kb.hang_up()  # the terminal goes away while w is held
         wait_for(lambda: cmd.last().linear.x == 0.0 and cmd.last().angular.z == 0.0, 1.0,

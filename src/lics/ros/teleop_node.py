@@ -77,7 +77,6 @@ class JoyTeleopNode:  # pragma: no cover - needs a joystick
 
     def _on_joy(self, msg) -> None:
         from lics.experts.teleop import joy_to_action
-
         from lics.ros.convert import action_to_twist
 
         action = joy_to_action(msg.axes, msg.buttons, self.teleop)

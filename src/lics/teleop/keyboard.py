@@ -82,6 +82,10 @@ class KeyboardConfig:
         turn: initial turn rate, a fraction of max_w.
         step: what ``+``/``-`` and ``]``/``[`` add or take away.
         reopen_period: a vanished terminal (``tty`` set) is tried again this often, s.
+        view: draw the driver's view (:mod:`lics.teleop.view`) in the terminal (the node feeds it the scan).
+        view_rate: how often the view is redrawn, Hz.
+        plan_topic: the node's view shows the local goal of this plan ...
+        lookahead: ... at this distance, m.
     """
 
     tty: str = ""
@@ -92,9 +96,13 @@ class KeyboardConfig:
     turn: float = 0.5
     step: float = 0.1
     reopen_period: float = 1.0  # s
+    view: bool = True
+    view_rate: float = 5.0  # Hz
+    plan_topic: str = "/move_base/GlobalPlanner/plan"
+    lookahead: float = 2.0  # m
 
     def check(self) -> KeyboardConfig:
-        for name in ("rate", "first_hold", "repeat_hold", "step", "reopen_period"):
+        for name in ("rate", "first_hold", "repeat_hold", "step", "reopen_period", "view_rate", "lookahead"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise KeyboardError("KeyboardConfig.%s=%r must be a positive finite number" % (name, v))
@@ -314,9 +322,12 @@ class KeyboardDriver:
     """
 
     def __init__(self, config: KeyboardConfig, publish: Callable[[JoyValue], None],
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 view: Optional[Callable[[], List[str]]] = None) -> None:
         self.config = config.check()
         self.publish = publish
+        self.view = view if config.view else None
+        self.next_view = -math.inf
         self.clock = clock
         self.teleop = KeyboardTeleop(config)
         self.decoder = KeyDecoder()
@@ -338,7 +349,17 @@ class KeyboardDriver:
         self.absent_reason = ""
         self.decoder = KeyDecoder()
         log.info("keyboard teleop reading %s", self.terminal.path)
-        self.terminal.write("\r\n" + self.teleop.status() + "\r\n")
+        self.terminal.write(("\x1b[2J" if self.view else "\r\n") + self.teleop.status() + "\r\n")
+
+    def _draw(self, now: float) -> None:
+        self.next_view = now + 1.0 / self.config.view_rate
+        try:
+            lines = list(self.view()) if self.view else []
+        except Exception as exc:  # a broken picture must not stop the teleop
+            lines = ["(no view: %s: %s)" % (type(exc).__name__, exc)]
+        lines.append(self.teleop.status())
+        if self.terminal is not None:
+            self.terminal.write("\x1b[H" + "".join(line + "\x1b[K\r\n" for line in lines) + "\x1b[J")
 
     def close(self) -> None:
         if self.terminal is not None:
@@ -349,7 +370,7 @@ class KeyboardDriver:
         now = self.clock()
         if self.terminal is None and now >= self.next_open and (self.config.tty or not self.absent_reason):
             self._try_open(now)
-        wait = max(0.0, self.next_publish - self.clock())
+        wait = max(0.0, min(self.next_publish, self.next_view if self.view else math.inf) - self.clock())
         if self.terminal is None:
             time.sleep(min(wait, 0.1))
         else:
@@ -368,9 +389,11 @@ class KeyboardDriver:
                 if key in QUIT_KEYS:
                     self.quit = True
                     self.teleop.stop()
-                elif self.teleop.on_key(key, self.clock()) and self.terminal is not None:
+                elif self.teleop.on_key(key, self.clock()) and self.terminal is not None and not self.view:
                     self.terminal.write("\r" + self.teleop.status() + "\r\n")
         now = self.clock()
+        if self.view is not None and self.terminal is not None and now >= self.next_view:
+            self._draw(now)
         if now >= self.next_publish:
             self.publish(self.teleop.value(now))
             period = 1.0 / self.config.rate
