@@ -86,3 +86,24 @@ def test_record_joystick_launch_records_joy_and_the_executed_command():
     assert {"/joy", "/cmd_vel", "/front/scan"} <= set(nodes["record"].args.split())
     nodes, _ = _load("record_joystick.launch", "sim:=true", "start_joy:=false")
     assert {"barn_sim", "global_planner", "barn_trial"} <= set(nodes)
+
+
+@pytest.mark.parametrize("driver, package, node_type, args", [
+    ("auto", "lics", "joy_driver", "--prefer-joy-node"),  # the package's driver, joy_node when installed
+    ("lics", "lics", "joy_driver", ""),
+    ("joy_node", "joy", "joy_node", ""),
+])  # fmt: skip
+def test_record_joystick_launch_starts_a_gamepad_driver_without_the_joy_package(driver, package, node_type, args):
+    nodes, params = _load("record_joystick.launch", "driver:=" + driver, "joy_dev:=/dev/input/js1")
+    assert (nodes["joy_node"].package, nodes["joy_node"].type, nodes["joy_node"].args) == (package, node_type, args)
+    assert params["/joy_node/dev"] == "/dev/input/js1" and params["/joy_node/autorepeat_rate"] == 20.0
+    assert "keyboard_teleop" not in nodes and nodes["joy_teleop"].output == "screen"
+
+
+def test_record_joystick_launch_with_the_keyboard_in_the_simulator():
+    nodes, params = _load("record_joystick.launch", "sim:=true", "driver:=keyboard", "tty:=/dev/pts/7")
+    assert "joy_node" not in nodes and {"keyboard_teleop", "joy_teleop", "barn_sim", "barn_trial"} <= set(nodes)
+    assert params["/keyboard_teleop/tty"] == "/dev/pts/7" and params["/keyboard_teleop/view"] is True
+    assert params["/barn_trial/expert"] == "keyboard" and params["/barn_trial/label_topic"] == "/cmd_vel"
+    # The terminal shows the driver's view; the other nodes log to files.
+    assert nodes["keyboard_teleop"].output == "screen" and nodes["barn_sim"].output == "log"

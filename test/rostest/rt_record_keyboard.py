@@ -17,6 +17,7 @@ from rosgraph_msgs.msg import Log
 from rt_common import Recorder, wait_for
 from rt_teleop_common import LaunchedTeleop, close_bag, label_match, lics_dataset, log_line, remove_stale
 from sensor_msgs.msg import Joy
+from std_msgs.msg import String
 
 import rostest
 from lics.teleop.keyboard import KeyboardConfig, KeyboardTeleop
@@ -103,12 +104,16 @@ class RecordKeyboardTest(unittest.TestCase):
         self.assertEqual(joy.last().buttons[L1], 0, "the deadman is still held after the terminal vanished")
         self.assertTrue(any("vanished" in m.msg and m.level == Log.WARN for _, _, m in rosout.snapshot()),
                         "no warning about the vanished terminal on /rosout")
-        time.sleep(0.5)
+        result = Recorder("/barn_trial/result", String)
+        line = wait_for(result.last, 20.0, "the end of the trial (its time limit)").data
+        self.assertEqual(line.split()[:4], ["6", "0", "0", "1"], "expected a time-out: %s" % line)
+        time.sleep(1.0)  # barn_trial publishes /lics/metadata after the result line
 
         close_bag(bag)
         npz = bag[:-4] + ".npz"
         summary, ds = lics_dataset(bag, npz)
-        self.assertEqual(summary["experts"], ["joystick"])  # no trial end in the bag: named by its label topic
+        self.assertEqual((summary["experts"], summary["worlds"]), (["keyboard"], 1), "metadata: %s" % summary)
+        self.assertEqual(summary["label_topics"], ["/cmd_vel"])
         self.assertGreater(summary["skipped_scans"].get("deadman_released", 0), 10, summary)
         labels = ds.actions.astype(np.float64)
         match = label_match(labels, expected)
