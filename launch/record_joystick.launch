@@ -29,6 +29,7 @@
   <arg name="real_time_factor" default="1.0"/>
   <arg name="timeout" default="100.0" doc="sim: trial time limit, s of simulated time"/>
   <arg name="trial_required" default="true" doc="sim: the recording ends with the trial"/>
+  <arg name="out" default="" doc="sim: out.txt to append the trial's result line to"/>
   <arg name="view" default="true" doc="keyboard: draw the driver's view (scan, local goal) in the terminal"/>
   <!-- With the keyboard the terminal shows the driver's view: the other nodes log to files (~/.ros/log). -->
   <arg name="node_output" value="$(eval 'log' if arg('driver') == 'keyboard' and arg('view') else 'screen')"/>
@@ -52,6 +53,7 @@
       <param name="world_idx" value="$(arg world_idx)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="timeout" value="$(arg timeout)"/>
+      <param name="out_file" value="$(arg out)"/>
       <param name="metadata" value="true"/>
       <param name="expert" value="$(eval 'keyboard' if arg('driver') == 'keyboard' else 'joystick')"/>
       <param name="noise_sigma" value="$(arg sigma)"/>
