@@ -34,7 +34,7 @@ def test_a_held_key_is_the_deadman_and_a_released_one_stops():
     assert kb.value(0.0).buttons[L1] == 0  # nothing pressed
     kb.on_key("w", 0.0)
     v = kb.value(0.59)
-    assert v.buttons[L1] == 1 and v.axes[1] == pytest.approx(0.5) and v.axes[3] == 0.0
+    assert v.buttons[L1] == 1 and v.axes[1] == pytest.approx(0.05 + 0.95 * 0.5) and v.axes[3] == 0.0
     assert kb.value(0.61).buttons[L1] == 0  # a single press moves first_hold s
     for t in (1.0, 1.5, 1.53, 1.56):  # held: the first repeat after the terminal's delay, then every 30 ms
         kb.on_key("up", t)
@@ -58,7 +58,7 @@ def test_speed_steps():
     kb.on_key("[", 0.0)
     assert kb.turn == pytest.approx(0.4)
     kb.on_key("d", 1.0)
-    assert kb.value(1.0).axes[3] == pytest.approx(-0.4)  # right = negative turn
+    assert kb.value(1.0).axes[3] == pytest.approx(-(0.05 + 0.95 * 0.4))  # right = negative turn
 
 
 def test_keyboard_joy_drives_joy_teleop_up_to_its_limits():
@@ -69,10 +69,18 @@ def test_keyboard_joy_drives_joy_teleop_up_to_its_limits():
     cmd = joy_to_action(v.axes, v.buttons, teleop)
     assert cmd.v == pytest.approx(2.0) and cmd.w == pytest.approx(-3.14)
     assert joy_to_action(kb.value(5.0).axes, kb.value(5.0).buttons, teleop) is None  # released
+    half = KeyboardTeleop(KeyboardConfig(speed=0.5, turn=0.3))  # the teleop's deadzone is compensated
+    half.on_key("a", 0.0)
+    half.on_key("w", 0.1)
+    v = half.value(0.2)
+    assert joy_to_action(v.axes, v.buttons, teleop).v == pytest.approx(1.0)
+    half.on_key("a", 0.3)
+    v = half.value(0.3)
+    assert joy_to_action(v.axes, v.buttons, teleop).w == pytest.approx(0.3 * 3.14)
 
 
 @pytest.mark.parametrize("bad", [dict(rate=0.0), dict(first_hold=0.1, repeat_hold=0.2), dict(speed=1.5),
-                                 dict(step=float("inf"))])
+                                 dict(step=float("inf")), dict(deadzone=1.0), dict(view_rate=-1.0)])
 def test_bad_configs_name_the_parameter(bad):
     with pytest.raises(KeyboardError, match=next(iter(bad))):
         KeyboardConfig(**bad).check()
@@ -138,7 +146,7 @@ def test_driver_through_a_pty_held_released_quit_and_vanished(caplog):
         for _ in range(10):  # a held key: autorepeat at ~30 Hz
             os.write(master, b"\x1b[A")
             time.sleep(0.03)
-        assert got.last().buttons[L1] == 1 and got.last().axes[1] == pytest.approx(0.5)
+        assert got.last().buttons[L1] == 1 and got.last().axes[1] == pytest.approx(0.525)
         _wait(lambda: got.last().buttons[L1] == 0, 0.5)  # released
         os.write(master, b"w")
         _wait(lambda: got.last().buttons[L1] == 1)

@@ -18,7 +18,8 @@ Keys (arrows or WASD)::
     1 ... 9, 0 speed 10 ... 90 %, 100 %
 
 The Joy value holds R1 (turbo) so ``joy_teleop`` scales full stick to its limits (``max_v``, ``max_w``): the
-left stick's vertical axis is ``speed fraction`` (signed), the right stick's horizontal axis the turn fraction.
+left stick's vertical axis carries the speed fraction (signed), the right stick's horizontal axis the turn
+fraction, each past the teleop's deadzone so that 50 % is half the limit.
 
 :class:`Terminal` puts the terminal into non-canonical, no-echo mode (Ctrl-C still sends SIGINT) and restores
 its settings on exit, whatever the exit.
@@ -82,6 +83,8 @@ class KeyboardConfig:
         turn: initial turn rate, a fraction of max_w.
         step: what ``+``/``-`` and ``]``/``[`` add or take away.
         reopen_period: a vanished terminal (``tty`` set) is tried again this often, s.
+        deadzone: the teleop's stick deadzone (``TeleopConfig.deadzone``), added to the axes so that a speed of
+            x % gives x % of the teleop's limit.
         view: draw the driver's view (:mod:`lics.teleop.view`) in the terminal (the node feeds it the scan).
         view_rate: how often the view is redrawn, Hz.
         plan_topic: the node's view shows the local goal of this plan ...
@@ -96,6 +99,7 @@ class KeyboardConfig:
     turn: float = 0.5
     step: float = 0.1
     reopen_period: float = 1.0  # s
+    deadzone: float = 0.05
     view: bool = True
     view_rate: float = 5.0  # Hz
     plan_topic: str = "/move_base/GlobalPlanner/plan"
@@ -109,6 +113,8 @@ class KeyboardConfig:
         if self.repeat_hold > self.first_hold:
             raise KeyboardError("KeyboardConfig.repeat_hold=%r must not exceed first_hold=%r"
                                 % (self.repeat_hold, self.first_hold))
+        if not 0.0 <= self.deadzone < 1.0:
+            raise KeyboardError("KeyboardConfig.deadzone=%r must be in [0, 1)" % (self.deadzone,))
         for name in ("speed", "turn"):
             v = getattr(self, name)
             if not 0.0 < v <= 1.0:
@@ -221,8 +227,9 @@ class KeyboardTeleop:
         d = self.direction(now)
         if d is not None:
             buttons[_DEADMAN] = 1
-            axes[_AXIS_V] = d[0] * self.speed
-            axes[_AXIS_W] = d[1] * self.turn
+            dz = self.config.deadzone
+            axes[_AXIS_V] = d[0] * (dz + (1.0 - dz) * self.speed)
+            axes[_AXIS_W] = d[1] * (dz + (1.0 - dz) * self.turn)
         return JoyValue(tuple(axes), tuple(buttons))
 
     def status(self) -> str:
