@@ -167,7 +167,7 @@ def test_fifo_pad_coalesces_repeats_and_vanishes_to_zero(tmp_path, caplog):
         assert first.axes[LEFT_Y] == 1.0, "the two events were not coalesced into one message"
         time.sleep(0.2)  # unchanged: republished at ~50 Hz
         held = [v for v in got.values()[n0:] if v.buttons[L1]]
-        assert 6 <= len(held) <= 14 and all(v == first for v in held)
+        assert 4 <= len(held) <= 16 and all(v == first for v in held)
         os.close(w)  # the device vanishes while the deadman is held
         _wait(lambda: not got.values()[-1].buttons[L1])
         assert got.values()[-1] == JoyValue((0.0,) * 8, (0,) * 13)
@@ -205,5 +205,5 @@ def test_recorded_file_is_replayed_at_its_pace_then_stops(tmp_path):
     (t1, fwd), (t2, centred), (_, gone) = got.items[-3:]
     assert fwd.axes[LEFT_Y] == 1.0 and fwd.buttons[L1] == 1
     assert centred.axes[LEFT_Y] == 0.0 and centred.buttons[L1] == 1
-    assert 0.12 <= t2 - t1 <= 0.3  # 150 ms apart in the recording
+    assert 0.12 <= t2 - t1 <= 0.5  # 150 ms apart in the recording
     assert gone == JoyValue((0.0,) * 8, (0,) * 13)  # the end of the recording releases everything

@@ -59,7 +59,7 @@ class RecordKeyboardTest(unittest.TestCase):
     def test_keys_become_training_samples(self) -> None:
         link, bag = rospy.get_param("/tty_link"), rospy.get_param("/bag_path")
         remove_stale(bag, bag + ".active")
-        teleop = LaunchedTeleop(max_v=1.0, max_w=2.0)
+        teleop = LaunchedTeleop(max_v=0.6, max_w=2.0)
         keys = KeyboardTeleop(KeyboardConfig())  # what the node makes of the same keys
         joy = Recorder("/joy", Joy)
         cmd = Recorder("/cmd_vel", Twist)
