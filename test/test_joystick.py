@@ -207,3 +207,33 @@ def test_recorded_file_is_replayed_at_its_pace_then_stops(tmp_path):
     assert centred.axes[LEFT_Y] == 0.0 and centred.buttons[L1] == 1
     assert 0.12 <= t2 - t1 <= 0.5  # 150 ms apart in the recording
     assert gone == JoyValue((0.0,) * 8, (0,) * 13)  # the end of the recording releases everything
+
+
+def test_auto_driver_runs_the_ros_joy_node_when_the_joy_package_is_installed(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    pkg = tmp_path / "joy"
+    pkg.mkdir()
+    (pkg / "package.xml").write_text(
+        '<?xml version="1.0"?><package format="2"><name>joy</name><version>0.0.0</version><description>stand-in'
+        '</description><maintainer email="a@b.c">x</maintainer><license>BSD</license>'
+        '<buildtool_depend>catkin</buildtool_depend></package>')
+    node = pkg / "joy_node"
+    node.write_text('#!/bin/sh\necho "stand-in joy_node $@"\n')
+    node.chmod(0o755)
+    env = dict(os.environ, ROS_PACKAGE_PATH=str(tmp_path), CMAKE_PREFIX_PATH="")
+    out = subprocess.run([sys.executable, os.path.join(root, "nodes", "joy_driver"), "--prefer-joy-node",
+                          "__name:=joy_node", "_dev:=/dev/input/js3"], capture_output=True, text=True, env=env,
+                         timeout=30)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "stand-in joy_node __name:=joy_node _dev:=/dev/input/js3"
+    from lics.ros.joy_driver_node import find_joy_node
+
+    monkeypatch.setenv("CMAKE_PREFIX_PATH", "")
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path))
+    assert find_joy_node() == str(node)
+    (tmp_path / "empty").mkdir()
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "empty"))
+    assert find_joy_node() is None  # without the joy package: the package's own driver runs
