@@ -5,6 +5,7 @@ samples whose labels are what the events command -> `lics train`; the pad vanish
 from __future__ import annotations
 
 import errno
+import glob
 import os
 import stat
 import time
@@ -131,8 +132,8 @@ class RecordGamepadTest(unittest.TestCase):
         self.assertTrue(os.path.exists(bag[:-4] + ".pt"), out[-2000:])
         log_line("%s: %d samples (%.0f %% labelled as the events command), zero /cmd_vel %.3f s after the pad "
                  "vanished; trained one epoch" % (bag, len(ds), 100 * match.mean(), t_zero))
-        for p in (bag, npz, bag[:-4] + ".pt", bag[:-4] + ".last.pt"):
-            if os.path.exists(p):
+        for p in [bag, fifo] + glob.glob(bag[:-4] + ".*"):  # the checkpoint and what lics train writes beside it
+            if os.path.lexists(p):
                 os.remove(p)
 
 
