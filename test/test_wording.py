@@ -18,13 +18,14 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 THIS = os.path.relpath(os.path.abspath(__file__), REPO)
 
 # (pattern, what it is). Case-insensitive. Code words that merely contain "session" (onnxruntime's
-# InferenceSession, subprocess's start_new_session) are not matched: the patterns need prose around the word.
+# InferenceSession, subprocess's start_new_session, the module lics.teleop.sessions) are not matched: the patterns
+# need prose around the word.
 FORBIDDEN: List[Tuple[str, str]] = [
     (r"\bsessions?[ -]?\d+", "a numbered work session"),
     (r"\b(?:this|that|the|each|every|a|one|another|previous|next|earlier|later|last|first|second|third|in|per"
      r"|same|whole|current|final) (?:work )?sessions?\b(?!\s*(?:options|object|=|\())", "a work session"),
-    (r"\bsessions\b", "work sessions"),
-    (r"\bsession's\b", "a work session"),
+    (r"(?<![\w./])sessions(?![\w./])", "work sessions"),
+    (r"(?<![\w./])session's\b", "a work session"),
     (r"\bissues? ?#? ?\d+", "an issue number"),
     (r"\bissue-\d+", "an issue number"),
     (r"(?<![\w&#\"'/])#\d{1,3}(?![\w.])(?!\s*[=:])", "an issue number"),
@@ -85,7 +86,8 @@ def test_patterns_catch_the_words_and_spare_code():
         assert find_forbidden(s), s
     good = ["self.session = ort.InferenceSession(data, so)", "so = ort.SessionOptions()",
             "Popen(args, start_new_session=True)", 'color="#1f77b4"', "#include <ros/ros.h>",
-            "# 1. the first step", "world #12a", "issue a warning", "the leading edge"]
+            "# 1. the first step", "world #12a", "issue a warning", "the leading edge",
+            "python -m lics.teleop.sessions data/human", "from lics.teleop.sessions import sort_bags"]
     for s in good:
         assert not find_forbidden(s), (s, find_forbidden(s))
 
