@@ -181,7 +181,7 @@ def test_sim_without_arguments_drives_the_shipped_lics(tmp_path, capsys, monkeyp
     assert re.match(r"^0 1 0 0 \d+\.\d{4} 0\.\d{4}$", captured.out.strip()), captured.out
     png = re.search(r"^picture: (.+)$", captured.err, re.M).group(1)
     assert png.startswith(str(tmp_path / "cache")) and open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
-    assert "lics_static_1.4" in png
+    assert "lics_reference_1.4" in png
     # the world was written to the cache: the same trial from that folder gives the same line
     worlds = str(tmp_path / "cache" / "worlds" / "seed_0")
     assert main(["sim", "--worlds", worlds, "--json", "--no-png"]) == 0

@@ -1,12 +1,5 @@
 """``lics calibrate``: the simulator against a Gazebo harness log, per world.
 
-Examples::
-
-    lics calibrate --log ../shared/peer/gazebo_out_lics_release.txt --worlds ../shared/barn \\
-        --policy lics_release --planner astar --max-v 1.5 --trials 3 --workers 2 --out models/calibration
-    lics calibrate --log my_gazebo_out.txt --worlds BARN --policy lics --policy-opt model=models/lics.pt \\
-        --max-v 1.4 --count 8 --trials 1 --out build/calibration      # a quick check on 8 worlds
-
 Writes ``OUT/calibration.json`` (success / collision rates on both sides, the sim/Gazebo time-ratio median and
 10th-90th percentiles, the per-world time correlation, every world, the worlds that disagree and every
 simulator trial), ``OUT/calibration.png`` (the per-world scatter) and ``OUT/calibration.md`` (a markdown block
@@ -22,7 +15,14 @@ import os
 import shlex
 import sys
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["EXAMPLES", "add_arguments", "run"]
+
+EXAMPLES = """
+  lics calibrate --log ../shared/peer/gazebo_out_lics_release.txt --worlds ../shared/barn \\
+      --policy lics_release --planner astar --max-v 1.5 --trials 3 --workers 2 --out models/calibration
+  lics calibrate --log my_gazebo_out.txt --worlds BARN --policy lics --policy-opt model=models/lics.pt \\
+      --max-v 1.4 --count 8 --trials 1 --out build/calibration      # a quick check on 8 worlds
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,8 +39,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--out", default="build/calibration", help="output folder (default build/calibration)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.epilog = __doc__.split("Examples::", 1)[1].split("Writes", 1)[0]
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
 
 
 def run(args: argparse.Namespace) -> int:

@@ -20,9 +20,8 @@ __all__ = ["EXAMPLES", "add_arguments", "run"]
 
 EXAMPLES = """
   lics worlds generate --out data/worlds --count 100 && lics record --worlds data/worlds --split all --out data/demos
-  lics record --expert fsmt --noise 0.25 --worlds ../shared/barn --split train --trials 2 --workers 2 --out data/demos
+  lics record --expert fsmt --noise 0.25 --worlds ../shared/barn --split train --planner reference --out data/demos
   lics record --worlds data/worlds --split 0-9 --model models/lics.pt --keep-failed --out data/dagger
-  lics record --worlds ../shared/barn --split train --planner reference --out data/demos_reference  # path_N.npy
 """
 
 
