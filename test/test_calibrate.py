@@ -22,6 +22,7 @@ from lics.calibrate import (
     compare,
     parse_harness_log,
     plot_calibration,
+    render_markdown,
     subset_worlds,
 )
 
@@ -60,6 +61,9 @@ def test_compare_by_hand():
     assert rep["time_correlation"] is None  # fewer than 3 worlds with times on both sides
     assert rep["gazebo"]["success_pct"] == 80.0 and rep["sim"]["success_pct"] == round(200 / 3, 2)
     assert [d["world_idx"] for d in rep["disagree"]] == [2] and "success 0 % vs 50 %" in rep["disagree"][0]["why"]
+    rep["config"] = {"policy": "p", "planner": "astar", "max_v": 1.5, "log": "out.txt"}
+    md = render_markdown(rep)
+    assert "| simulator | 3 | 66.67 | 0.0 |" in md and "2 (success 0 % vs 50 %)" in md and "calibration.png" in md
     with pytest.raises(CalibrationError, match="share no world"):
         compare([T(7, True, 1.0)], gazebo)
 
