@@ -368,8 +368,7 @@ TABLES = ("table1", "straight", "table2", "table3", "ablation", "safety")
 
 # the paper's LiCS-man row: the network trained on a person's joystick / keyboard demonstrations
 HUMAN_LABEL = "lics_human"
-HUMAN_NOTE = ("needs a person's demonstrations (record them with the joystick or keyboard tooling of "
-              "docs/human-demonstrations.md, train, and bench the model under the label lics_human)")
+HUMAN_NOTE = "needs a person's demonstrations, see docs/human-demonstrations.md; bench it as lics_human"
 ROW_NOTES = {
     "lics": "shipped chain",
     "lics_paper": "network alone, the paper's configuration",
