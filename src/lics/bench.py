@@ -14,6 +14,13 @@ writes the run folder:
 - ``success.png``, ``time.png``, ``score.png``: each metric against max speed, one line per policy (and
   planner).
 
+Resume: with ``journal`` (the CLI's ``OUT/trials.jsonl``) every finished trial is appended to that file the
+moment it arrives (one JSON line, flushed and fsynced), keyed by a hash of its whole :class:`TrialTask`. A run
+started again with the same arguments reads the journal first and runs only the tasks it lacks: an interrupted
+run (Ctrl-C, a dead node, a killed driver) loses at most the trials in flight, and a trial is never counted twice
+(the first line of a key wins; a torn last line is ignored). A changed argument changes the keys it touches, so
+those trials run again.
+
 Determinism: trial ``k`` on world ``w`` gets the seed ``trial_seed(seed, w, k)`` (the same for every policy,
 planner and speed: paired comparisons), so results are identical for a given seed whatever the worker count.
 """
@@ -21,6 +28,7 @@ planner and speed: paired comparisons), so results are identical for a given see
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import logging
 import math
@@ -42,9 +50,11 @@ __all__ = [
     "aggregate_trials",
     "expand_tasks",
     "prepare_worlds",
+    "read_journal",
     "render_summary",
     "run_bench",
     "run_task",
+    "task_key",
     "trial_seed",
     "write_outputs",
 ]
@@ -159,12 +169,71 @@ class BenchResult:
     worlds: str
     indices: List[int]
     wall_time: float
+    resumed: int = 0
 
 
 def trial_seed(seed: int, world_idx: int, trial: int) -> int:
     """The simulator seed of trial ``trial`` on world ``world_idx`` (independent of order and workers)."""
     ss = np.random.SeedSequence([int(seed) & 0xFFFFFFFF, int(world_idx) & 0xFFFFFFFF, int(trial) & 0xFFFFFFFF])
     return int(ss.generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def task_key(task: TrialTask) -> str:
+    """A hash of everything that decides a trial's result (the world folder as an absolute path)."""
+    d = asdict(task)
+    d["world_dir"] = os.path.abspath(task.world_dir)
+    return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode("utf-8")).hexdigest()[:20]
+
+
+# ------------------------------------------------------------------------------------------------ journal
+def read_journal(path: str) -> Dict[str, Dict[str, Any]]:
+    """``{task key: trial record}`` from a ``trials.jsonl`` (empty when the file does not exist).
+
+    A line that does not parse (the torn last line of a killed run) is skipped with a warning; of two lines
+    with the same key the first is kept.
+    """
+    out: Dict[str, Dict[str, Any]] = {}
+    if not os.path.exists(path):
+        return out
+    bad = 0
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rec = json.loads(line)
+                key = rec.pop("task_key")
+            except (ValueError, KeyError, AttributeError, TypeError):
+                bad += 1
+                continue
+            out.setdefault(str(key), rec)
+    if bad:
+        LOG.warning("%s: %d damaged line(s) ignored (a write cut short); those trials run again", path, bad)
+    return out
+
+
+class _Journal:
+    """Appends trial records to ``trials.jsonl``, one flushed and fsynced line each."""
+
+    def __init__(self, path: str) -> None:
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+        self._f = open(path, "a+b")
+        self._f.seek(0, os.SEEK_END)
+        if self._f.tell() > 0:  # a torn last line must not swallow the next record
+            self._f.seek(-1, os.SEEK_END)
+            if self._f.read(1) != b"\n":
+                self._f.write(b"\n")
+
+    def append(self, key: str, rec: Dict[str, Any]) -> None:
+        line = json.dumps(dict(rec, task_key=key), allow_nan=False) + "\n"
+        self._f.write(line.encode("utf-8"))
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        self._f.close()
 
 
 # ------------------------------------------------------------------------------------------------ worlds
@@ -381,6 +450,7 @@ def run_bench(
     executor: Optional[Any] = None,
     progress: bool = True,
     on_result: Optional[Callable[[Dict[str, Any]], None]] = None,
+    journal: Optional[str] = None,
 ) -> BenchResult:
     """Runs the benchmark.
 
@@ -388,7 +458,8 @@ def run_bench(
         config: what to run.
         executor: an :class:`lics.executor.Executor` (default: serial, in this process).
         progress: show a tqdm progress bar on stderr.
-        on_result: called with each trial record as it arrives (completion order).
+        on_result: called with each trial record as it arrives (completion order), after it is journaled.
+        journal: ``trials.jsonl`` to resume from and append to (see the module docstring); None: neither.
 
     Returns:
         A :class:`BenchResult` with the trials sorted by policy, planner, speed, world, trial.
@@ -400,15 +471,33 @@ def run_bench(
     executor = executor or SerialExecutor()
     t0 = time.perf_counter()
     records: List[Optional[Dict[str, Any]]] = [None] * len(tasks)
+    keys = [task_key(t) for t in tasks]
+    done_before = read_journal(journal) if journal else {}
+    todo = []
+    for i, key in enumerate(keys):
+        if key in done_before:
+            records[i] = done_before[key]
+        else:
+            todo.append(i)
+    resumed = len(tasks) - len(todo)
+    if resumed:
+        LOG.warning("resuming from %s: %d of %d trials already done, %d to run", journal, resumed, len(tasks),
+                    len(todo))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(tasks), desc="bench", unit="trial", dynamic_ncols=True)
-    fails = 0
+        bar = tqdm(total=len(tasks), initial=resumed, desc="bench", unit="trial", dynamic_ncols=True)
+    fails = sum(int(not r["success"]) for r in records if r is not None)
+    writer = _Journal(journal) if journal and todo else None
     try:
-        for i, rec in executor.run(run_task, tasks):
+        for j, rec in executor.run(run_task, [tasks[i] for i in todo]):
+            i = todo[j]
+            if records[i] is not None:  # a task delivered twice: keep the first, count it once
+                continue
             records[i] = rec
+            if writer is not None:
+                writer.append(keys[i], rec)
             fails += int(not rec["success"])
             if on_result is not None:
                 on_result(rec)
@@ -416,6 +505,8 @@ def run_bench(
                 bar.set_postfix_str("fail %d" % fails, refresh=False)
                 bar.update(1)
     finally:
+        if writer is not None:
+            writer.close()
         if bar is not None:
             bar.close()
     done = [r for r in records if r is not None]
@@ -429,6 +520,7 @@ def run_bench(
         worlds=folder,
         indices=list(indices),
         wall_time=time.perf_counter() - t0,
+        resumed=resumed,
     )
 
 
@@ -560,6 +652,7 @@ def write_outputs(
         "argv": list(argv or []),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
         "wall_s": round(result.wall_time, 2),
+        "resumed_trials": result.resumed,
         "config": conf,
         "worlds": result.worlds,
         "indices": result.indices,

@@ -1,4 +1,4 @@
-"""Where benchmark tasks run: a small executor interface, in-process or on local worker processes.
+"""Where benchmark tasks run: a small executor interface, in-process, on local processes or on a Ray cluster.
 
 The benchmark hands an executor a list of picklable tasks and a module-level function; the executor yields
 ``(index, result)`` pairs as they finish, in any order (the caller sorts). The trial code never knows where it
@@ -10,10 +10,14 @@ runs, so a cluster engine (Ray, Dask, SLURM array jobs, ...) plugs in by impleme
             for i, f in as_completed_with_index(futures):
                 yield i, f.result()
         def close(self): ...
+
+:class:`lics.ray_executor.RayExecutor` is that for Ray (``--executor ray``); :func:`add_executor_arguments`
+and :func:`executor_from_args` give every subcommand the same ``--executor`` / ``--ray-address`` options.
 """
 
 from __future__ import annotations
 
+import argparse
 import logging
 import multiprocessing
 import os
@@ -24,7 +28,12 @@ try:
 except ImportError:  # pragma: no cover
     Protocol = object  # type: ignore[assignment,misc]
 
-__all__ = ["Executor", "ExecutorError", "LocalProcessExecutor", "SerialExecutor", "make_executor"]
+__all__ = [
+    "EXECUTORS", "Executor", "ExecutorError", "LocalProcessExecutor", "SerialExecutor", "add_executor_arguments",
+    "executor_from_args", "make_executor",
+]
+
+EXECUTORS = ("local", "ray")
 
 LOG = logging.getLogger(__name__)
 
@@ -106,8 +115,21 @@ class LocalProcessExecutor:
         self.close()
 
 
-def make_executor(workers: int) -> Any:
-    """``SerialExecutor`` for one worker, else a :class:`LocalProcessExecutor` (capped at the CPU count)."""
+def make_executor(workers: int, kind: str = "local", ray_address: str = "") -> Any:
+    """The executor for ``--executor KIND --workers N``.
+
+    ``local``: :class:`SerialExecutor` for one worker, else a :class:`LocalProcessExecutor` (capped at the CPU
+    count). ``ray``: a :class:`lics.ray_executor.RayExecutor` on ``ray_address`` (empty: a local cluster), with
+    at most ``workers`` tasks in flight when ``workers`` ≥ 2, else every CPU of the cluster busy.
+    """
+    if kind not in EXECUTORS:
+        raise ExecutorError("executor %r: use one of %s" % (kind, ", ".join(EXECUTORS)))
+    if kind == "ray":
+        from lics.ray_executor import RayExecutor
+
+        return RayExecutor(ray_address or "", workers=workers if workers and workers > 1 else None)
+    if ray_address:
+        raise ExecutorError("--ray-address %r is given but --executor is local; add --executor ray" % ray_address)
     if workers is None or workers <= 1:
         return SerialExecutor()
     cap = os.cpu_count() or 1
@@ -115,3 +137,19 @@ def make_executor(workers: int) -> Any:
         LOG.warning("workers=%d exceeds the %d CPUs; using %d", workers, cap, cap)
         workers = cap
     return LocalProcessExecutor(workers) if workers > 1 else SerialExecutor()
+
+
+def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """Adds ``--executor`` and ``--ray-address`` (``--workers`` stays the subcommand's own option)."""
+    parser.add_argument("--executor", choices=EXECUTORS, default="local",
+                        help="where tasks run: local processes (default) or a Ray cluster")
+    parser.add_argument("--ray-address", default="",
+                        help="with --executor ray: 'auto' (the cluster this node joined), HOST:6379, "
+                             "ray://HOST:10001, or empty (default) for a local cluster of --workers CPUs "
+                             "(every core when --workers is 1)")
+
+
+def executor_from_args(args: argparse.Namespace) -> Any:
+    """:func:`make_executor` of ``args.workers``, ``args.executor`` and ``args.ray_address``."""
+    return make_executor(getattr(args, "workers", 1), getattr(args, "executor", "local"),
+                         getattr(args, "ray_address", "") or "")

@@ -12,6 +12,9 @@ Without ``--worlds`` the split's worlds are generated into ``OUT/worlds`` (world
 WORLD_SEED + N)``, as ``lics worlds generate``), so the benchmark runs without the BARN folder.
 ``--policy-opt KEY=VALUE`` goes to every policy, ``--policy-opt POLICY:KEY=VALUE`` to one.
 Writes ``OUT/results.json``, ``OUT/out.txt``, ``OUT/summary.md`` and ``OUT/{success,time,score}.png``.
+Every finished trial is appended to ``OUT/trials.jsonl`` as it arrives: the same command started again after an
+interruption runs only the missing trials (``--fresh`` starts over). ``--executor ray`` runs the trials on a
+Ray cluster (docs/cluster.md).
 """
 
 from __future__ import annotations
@@ -57,6 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fast", action="store_true", help="a handful of worlds (4), 1 trial: a smoke benchmark")
     parser.add_argument("--store-trajectories", action="store_true", help="keep trajectories in results.json")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--fresh", action="store_true", help="ignore OUT/trials.jsonl: run every trial again")
+    from lics.executor import add_executor_arguments
+
+    add_executor_arguments(parser)
 
 
 def parse_policy_options(items: Sequence[str], policies: Sequence[str]) -> Dict[str, Dict[str, Any]]:
@@ -104,7 +111,7 @@ def command_argv(args: argparse.Namespace) -> List[str]:
 def run(args: argparse.Namespace) -> int:
     from lics.bench import FAST_WORLDS, BenchConfig, BenchError, run_bench, write_outputs
     from lics.commands.sim import parse_options
-    from lics.executor import make_executor
+    from lics.executor import ExecutorError, executor_from_args
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -135,14 +142,21 @@ def run(args: argparse.Namespace) -> int:
             generated_dir=None if args.worlds else os.path.join(args.out, "worlds"),
             store_trajectories=args.store_trajectories,
         )
-        executor = make_executor(args.workers)
+        journal = os.path.join(args.out, "trials.jsonl")
+        if args.fresh and os.path.exists(journal):
+            os.remove(journal)
+        executor = executor_from_args(args)
         try:
-            result = run_bench(config, executor=executor, progress=not args.no_progress)
+            result = run_bench(config, executor=executor, progress=not args.no_progress, journal=journal)
         finally:
             executor.close()
-    except (BenchError, ValueError) as exc:
+    except (BenchError, ExecutorError, ValueError) as exc:
         print("lics bench: %s" % exc, file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("lics bench: interrupted; finished trials are kept in %s, re-run the same command to continue"
+              % os.path.join(args.out, "trials.jsonl"), file=sys.stderr)
+        return 130
     argv = command_argv(args)
     paths = write_outputs(result, args.out, command=" ".join(shlex.quote(a) for a in argv), argv=argv)
     for a in result.aggregates:
@@ -159,5 +173,6 @@ def run(args: argparse.Namespace) -> int:
                 a["avg_score"],
             )
         )
-    print("wrote %s (%d trials, %.0f s)" % (paths["results"], len(result.trials), result.wall_time))
+    print("wrote %s (%d trials, %d of them from trials.jsonl, %.0f s)"
+          % (paths["results"], len(result.trials), result.resumed, result.wall_time))
     return 0

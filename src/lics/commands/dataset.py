@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1), help="reader processes")
     parser.add_argument("--skip-bad", action="store_true", help="skip unreadable bags (logged) instead of failing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from lics.executor import add_executor_arguments
+
+    add_executor_arguments(parser)
 
 
 def add_reader_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,6 +54,7 @@ def reader_config(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from lics.data.features import FeatureError
     from lics.data.reader import ReaderError, cache_key, find_bags, read_bags
+    from lics.executor import ExecutorError, executor_from_args
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -59,10 +63,15 @@ def run(args: argparse.Namespace) -> int:
         if not paths:
             raise ReaderError("%s holds no .bag files" % args.data)
         root = args.data if os.path.isdir(args.data) else os.path.dirname(args.data)
-        ds = read_bags(paths, config, root=root, workers=max(1, args.workers), skip_bad=args.skip_bad,
-                       progress=not args.no_progress)
+        executor = executor_from_args(args) if args.executor == "ray" else None
+        try:
+            ds = read_bags(paths, config, root=root, workers=max(1, args.workers), skip_bad=args.skip_bad,
+                           progress=not args.no_progress, executor=executor)
+        finally:
+            if executor is not None:
+                executor.close()
         ds.save(args.out, key=cache_key(paths, config))
-    except (ReaderError, FeatureError, ValueError) as exc:
+    except (ReaderError, FeatureError, ExecutorError, ValueError) as exc:
         print("lics dataset: %s" % exc, file=sys.stderr)
         return 2
     skipped = {}

@@ -48,11 +48,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-failed", action="store_true",
                         help="keep the bags of collided / timed-out trials too (useful with --driver)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from lics.executor import add_executor_arguments
+
+    add_executor_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from lics.commands.sim import parse_options
     from lics.data.record import RecordConfig, RecordError, record
+    from lics.executor import ExecutorError, executor_from_args
     from lics.world import WorldError, split_indices
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
@@ -64,9 +68,14 @@ def run(args: argparse.Namespace) -> int:
             driver=args.driver, driver_options=parse_options(args.driver_opt), keep_failed=args.keep_failed,
         ).check()
         indices = split_indices(args.split, args.worlds)
-        summary = record(args.worlds, indices, args.out, config, workers=max(1, args.workers),
-                         progress=not args.no_progress)
-    except (RecordError, WorldError, ValueError) as exc:
+        executor = executor_from_args(args) if args.executor == "ray" else None
+        try:
+            summary = record(args.worlds, indices, args.out, config, workers=max(1, args.workers),
+                             progress=not args.no_progress, executor=executor)
+        finally:
+            if executor is not None:
+                executor.close()
+    except (RecordError, WorldError, ExecutorError, ValueError) as exc:
         print("lics record: %s" % exc, file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -6,6 +6,11 @@ Examples::
     lics train --data data/demos.npz --arch lstm --epochs 30 --out models/lstm.pt
     lics train --data data/demos --epochs 30 --out models/lics.pt --resume        # continue an interrupted run
 
+On several processes (DistributedDataParallel; gloo on CPU, nccl on CUDA; docs/cluster.md)::
+
+    lics train --nproc-per-node 2 --data data/demos.npz --out models/lics.pt           # launches torchrun
+    torchrun --standalone --nproc-per-node 2 -m lics.cli train --data data/demos.npz --out models/lics.pt
+
 Writes the best checkpoint to ``--out`` and, next to it, ``NAME.last.pt`` (resume state), ``NAME.log.json``
 and ``NAME.loss.png``; prints the JSON summary.
 """
@@ -16,7 +21,9 @@ import argparse
 import json
 import logging
 import os
+import subprocess
 import sys
+from typing import Any, List
 
 from lics.commands.dataset import add_reader_arguments, reader_config
 
@@ -44,17 +51,70 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ModelConfig field (repeatable), e.g. d_model=64 dropout=0.1")
     parser.add_argument("--workers", type=int, default=1, help="bag reader processes")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--nproc-per-node", type=int, default=1,
+                        help="train on N local processes (launches torchrun --standalone; default 1)")
     add_reader_arguments(parser)
 
 
+def _without_nproc(argv: List[str]) -> List[str]:
+    out: List[str] = []
+    skip = False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--nproc-per-node":
+            skip = True
+        elif not a.startswith("--nproc-per-node="):
+            out.append(a)
+    return out
+
+
+def _launch_torchrun(args: argparse.Namespace) -> int:
+    """Runs this command again under ``torchrun --standalone --nproc-per-node N``; its exit status."""
+    from lics.learning.distributed import torchrun_argv
+
+    argv = _without_nproc(list(getattr(args, "_argv", None) or sys.argv[1:]))
+    cmd = torchrun_argv(args.nproc_per_node, argv)
+    logging.getLogger(__name__).info("launching %s", " ".join(cmd))
+    return subprocess.call(cmd)
+
+
 def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if args.nproc_per_node < 1:
+        print("lics train: --nproc-per-node %d must be >= 1" % args.nproc_per_node, file=sys.stderr)
+        return 2
+    if args.nproc_per_node > 1 and "LOCAL_RANK" not in os.environ:
+        return _launch_torchrun(args)
+    from lics.learning import distributed
+
+    created = False
+    try:
+        dctx = distributed.from_env()
+        if dctx.enabled:
+            import torch
+
+            cuda = args.device == "cuda" or (args.device == "auto" and torch.cuda.is_available())
+            created = distributed.init(dctx, "cuda" if cuda else "cpu")
+            if not dctx.is_main:
+                logging.getLogger().setLevel(logging.WARNING)
+        return _run(args, dctx)
+    except distributed.DistError as exc:
+        print("lics train: %s" % exc, file=sys.stderr)
+        return 2
+    finally:
+        distributed.shutdown(created)
+
+
+def _run(args: argparse.Namespace, dctx: Any) -> int:
     from lics.commands.sim import parse_options
     from lics.data.reader import DemoDataset, ReaderError, load_dataset
+    from lics.learning import distributed
     from lics.learning.checkpoint import CheckpointError
     from lics.learning.models import ModelConfig, ModelError
     from lics.learning.train import TrainConfig, TrainError, train
 
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    progress = not args.no_progress and dctx.is_main
     try:
         opts = parse_options(args.model_opt)
         if "mlp_hidden" in opts and isinstance(opts["mlp_hidden"], str):
@@ -63,13 +123,14 @@ def run(args: argparse.Namespace) -> int:
         tc = TrainConfig(epochs=args.epochs, batch=args.batch, lr=args.lr, weight_decay=args.weight_decay,
                          schedule=args.schedule, val_frac=args.val_frac, split_by=args.split_by, seed=args.seed,
                          threads=args.threads, device=args.device).check()
-        parts = [load_dataset(d, reader_config(args), workers=max(1, args.workers), progress=not args.no_progress)
-                 for d in args.data]
+        with distributed.main_rank_first(dctx):  # rank 0 reads the bags and writes the cache, the others read it
+            parts = [load_dataset(d, reader_config(args), workers=max(1, args.workers), progress=progress)
+                     for d in args.data]
         names = [os.path.splitext(os.path.basename(os.path.normpath(d)))[0] for d in args.data]
         if len(set(names)) < len(names):
             names = ["%d-%s" % (i, n) for i, n in enumerate(names)]
         ds = DemoDataset.concat(parts, names)
-        summary = train(ds, args.out, mc, tc, resume=args.resume, progress=not args.no_progress,
+        summary = train(ds, args.out, mc, tc, resume=args.resume, progress=progress,
                         lookahead=args.lookahead)
     except (ReaderError, ModelError, TrainError, CheckpointError, ValueError) as exc:
         print("lics train: %s" % exc, file=sys.stderr)
@@ -78,5 +139,6 @@ def run(args: argparse.Namespace) -> int:
         print("lics train: interrupted; finished epochs are saved, continue with --resume", file=sys.stderr)
         return 130
     summary.pop("history", None)
-    print(json.dumps(summary, indent=1, sort_keys=True))
+    if dctx.is_main:
+        print(json.dumps(summary, indent=1, sort_keys=True))
     return 0

@@ -496,7 +496,7 @@ def _bag_info(s: BagSamples, root: str) -> Dict[str, Any]:
 
 
 def read_bags(paths: Sequence[str], config: ReaderConfig = ReaderConfig(), root: str = "", workers: int = 1,
-              skip_bad: bool = False, progress: bool = False) -> DemoDataset:
+              skip_bad: bool = False, progress: bool = False, executor: Optional[Any] = None) -> DemoDataset:
     """Reads bags into one :class:`DemoDataset`.
 
     Args:
@@ -506,13 +506,20 @@ def read_bags(paths: Sequence[str], config: ReaderConfig = ReaderConfig(), root:
         workers: processes (bags are independent).
         skip_bad: log and skip unreadable bags instead of raising.
         progress: a tqdm bar on stderr.
+        executor: an :class:`lics.executor.Executor` (e.g. a Ray cluster whose nodes see ``paths``) that reads
+            the bags instead of ``workers`` local processes; the result is the same, in the order of ``paths``.
     """
     config.check()
     if not paths:
         raise ReaderError("no bags to read")
     jobs = [(p, config) for p in paths]
     reader = _SafeReader(skip_bad)
-    if workers > 1 and len(jobs) > 1:
+    if executor is not None:
+        ordered: List[Any] = [None] * len(jobs)
+        for i, r in _consume_iter(executor.run(reader, jobs), len(jobs), progress):
+            ordered[i] = r
+        results = ordered
+    elif workers > 1 and len(jobs) > 1:
         import multiprocessing as mp
 
         with mp.get_context("fork").Pool(workers) as pool:
@@ -549,6 +556,14 @@ class _SafeReader:
                 raise
             log.warning("skipping %s", exc)
             return str(exc)
+
+
+def _consume_iter(it: Any, total: int, progress: bool) -> Any:
+    if progress:
+        from tqdm import tqdm
+
+        return tqdm(it, total=total, desc="bags", unit="bag", dynamic_ncols=True)
+    return it
 
 
 def _consume(it: Any, total: int, progress: bool) -> List[Any]:

@@ -8,7 +8,9 @@ Only successful, collision-free trials are kept: ``trials`` per world, retrying 
 
 Interruption-safe: a bag appears under its final name only once complete (write-then-rename), attempt ``a`` of
 world ``i`` always has the same seed and file name (``world_IIII_aAA.bag``), and a re-run skips every bag that
-exists, so it continues where it stopped and produces the same set of bags.
+exists, so it continues where it stopped and produces the same set of bags. The same holds for a worker that
+dies mid-world on a Ray cluster (``executor=``): Ray runs the world again, finished bags count as existing, a
+``.part`` file of the bag in progress is replaced.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import multiprocessing as mp
 import os
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 from lics.data.schema import TOPIC_LABEL, BagMeta
 from lics.data.writer import COMPRESSIONS, write_trial_bag
@@ -192,8 +194,11 @@ class _WorldJob:
 
 
 def record(worlds_dir: str, indices: Sequence[int], out_dir: str, config: RecordConfig, workers: int = 1,
-           progress: bool = False) -> Dict[str, Any]:
+           progress: bool = False, executor: Optional[Any] = None) -> Dict[str, Any]:
     """Records demonstrations on every world of ``indices`` into ``out_dir``; returns a summary.
+
+    ``executor`` (an :class:`lics.executor.Executor`, e.g. a Ray cluster) runs one task per world instead of the
+    local ``workers`` processes; ``out_dir`` and ``worlds_dir`` must then be paths every node can reach.
 
     The summary (also appended to ``out_dir/record_log.jsonl`` one line per world) counts attempts by outcome,
     bags written / already present, worlds short of ``trials``, and throughput (trials per minute of wall time).
@@ -224,7 +229,9 @@ def record(worlds_dir: str, indices: Sequence[int], out_dir: str, config: Record
                                     tried=sum(len(w["attempts"]) for w in per_world))
 
     try:
-        if workers > 1 and len(indices) > 1:
+        if executor is not None:
+            consume(r for _, r in executor.run(job, list(indices)))
+        elif workers > 1 and len(indices) > 1:
             ctx = mp.get_context("fork")
             with ctx.Pool(workers) as pool:
                 consume(pool.imap_unordered(job, list(indices)))
@@ -252,7 +259,7 @@ def record(worlds_dir: str, indices: Sequence[int], out_dir: str, config: Record
         "wall_s": round(wall, 2),
         "trials_per_min": round(60.0 * run / wall, 1) if wall > 0 else 0.0,
         "bags_per_min": round(60.0 * written / wall, 1) if wall > 0 else 0.0,
-        "workers": workers,
+        "workers": getattr(executor, "workers", workers) if executor is not None else workers,
         "config": asdict(config),
     }
     return summary

@@ -11,6 +11,12 @@ Outputs next to ``out`` (e.g. ``models/lics.pt``):
 Every file is written to ``NAME.tmp`` and renamed, so an interrupted run loses at most the epoch in progress;
 ``--resume`` continues from ``.last.pt`` and, being seeded per epoch (shuffling, dropout), gives the same result
 as an uninterrupted run.
+
+Under ``torchrun`` (``WORLD_SIZE`` > 1) the same function trains with DistributedDataParallel
+(:mod:`lics.learning.distributed`): every rank takes its part of each global batch of ``batch`` samples, the
+gradient is that of the global batch, the logged losses are summed over the ranks, and rank 0 alone writes the
+files. A global batch with fewer samples than ranks (at most one per epoch) is skipped. Without torchrun the
+code path is the single-process one, unchanged.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ import torch.nn.functional as F
 from lics.data.features import InputSpec
 from lics.data.reader import DemoDataset
 from lics.fileutil import atomic_write_text
-from lics.learning import fused
+from lics.learning import distributed, fused
 from lics.learning.checkpoint import CheckpointError, read_resume_state, save_checkpoint
 from lics.learning.dataset import TensorData, batches
 from lics.learning.models import ModelConfig, build_model, count_parameters
@@ -149,11 +155,13 @@ def _plot(history: List[Dict[str, Any]], path: str, title: str) -> None:
     os.replace(tmp, path)
 
 
-def _device(name: str) -> torch.device:
+def _device(name: str, local_rank: int = 0, ranks: int = 1) -> torch.device:
     if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        name = "cuda" if torch.cuda.is_available() else "cpu"
     if name == "cuda" and not torch.cuda.is_available():
         raise TrainError("device cuda requested but torch sees no CUDA device")
+    if name == "cuda" and ranks > 1:
+        return torch.device("cuda", local_rank)
     return torch.device(name)
 
 
@@ -195,6 +203,26 @@ def train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, scan: torch.T
     return loss.detach()
 
 
+def _sharded_step(net: torch.nn.Module, opt: torch.optim.Optimizer, scan: torch.Tensor, goal: torch.Tensor,
+                  target: torch.Tensor, lr: float, grad_clip: float, ctx: distributed.DistContext) -> torch.Tensor:
+    """:func:`train_step` of one rank on its part of a global batch; returns its summed squared error.
+
+    The loss is ``ranks / (2 B)`` times the rank's summed squared error, so DDP's average over ranks is the
+    gradient of the mean over the global batch of ``B`` samples (as one process would compute it).
+    """
+    for g in opt.param_groups:
+        g["lr"] = lr
+    part = distributed.shard(int(target.shape[0]), ctx)
+    sq = F.mse_loss(net(scan[part], goal[part]), target[part], reduction="sum")
+    loss = sq * (ctx.world_size / (2.0 * int(target.shape[0])))
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip > 0:
+        torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
+    opt.step()
+    return sq.detach()
+
+
 def _fingerprint(ds: DemoDataset) -> str:
     h = hashlib.sha1()
     h.update(str(len(ds)).encode())
@@ -230,9 +258,21 @@ def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
     if len(ds) == 0:
         raise TrainError("the data set is empty")
     paths = output_paths(out)
-    device = _device(config.device)
-    torch.set_num_threads(config.threads or os.cpu_count() or 1)
+    dctx = distributed.from_env()
+    device = _device(config.device, dctx.local_rank, dctx.world_size)
+    torch.set_num_threads(config.threads or max(1, (os.cpu_count() or 1) // dctx.local_world_size))
     fused.set_threads(torch.get_num_threads())
+    created_group = distributed.init(dctx, device.type)
+    try:
+        return _train(ds, paths, mc, spec, config, dctx, device, resume, progress, stop_after)
+    finally:
+        distributed.shutdown(created_group)
+
+
+def _train(ds: DemoDataset, paths: Dict[str, str], mc: ModelConfig, spec: InputSpec, config: TrainConfig,
+           dctx: distributed.DistContext, device: torch.device, resume: bool, progress: bool,
+           stop_after: Optional[int]) -> Dict[str, Any]:
+    main = dctx.is_main
 
     scale = ds.action_scale()
     train_idx, val_idx = ds.split(config.val_frac, by=config.split_by, seed=config.seed)
@@ -271,8 +311,9 @@ def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
         start_epoch = int(r["epoch"]) + 1
         step = int(r["step"])
         torch.set_rng_state(r["torch_rng"])
-        log.info("resuming %s at epoch %d/%d", paths["last"], start_epoch, config.epochs)
-    elif resume:
+        if main:
+            log.info("resuming %s at epoch %d/%d", paths["last"], start_epoch, config.epochs)
+    elif resume and main:
         log.info("--resume: no %s yet, starting from scratch", paths["last"])
 
     data_summary = ds.summary()
@@ -283,18 +324,25 @@ def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
     n_params = count_parameters(model)
     summary: Dict[str, Any] = {"arch": mc.arch, "parameters": n_params, "device": str(device),
                                "threads": torch.get_num_threads(), "files": paths}
+    net: torch.nn.Module = model
+    if dctx.enabled:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+        summary["ranks"] = dctx.world_size
     if device.type == "cpu":
         fused.warmup()
     bar_cls = None
-    if progress:
+    if progress and main:
         from tqdm import tqdm
 
         bar_cls = tqdm
     last_epoch = config.epochs if stop_after is None else min(config.epochs, start_epoch - 1 + int(stop_after))
     for epoch in range(start_epoch, last_epoch + 1):
-        model.train()
-        fused.seed(config.seed * 100003 + epoch)
-        torch.manual_seed(config.seed * 7919 + epoch)  # any other randomness: reproducible per epoch (resume)
+        net.train()
+        rank_offset = 7_000_003 * dctx.rank  # each rank its own dropout masks; rank 0 = one process
+        fused.seed(config.seed * 100003 + epoch + rank_offset)
+        torch.manual_seed(config.seed * 7919 + epoch + rank_offset)  # other randomness: reproducible per epoch
         gen = torch.Generator().manual_seed(config.seed * 1000 + epoch)
         it = batches(tr, config.batch, shuffle=True, generator=gen)
         bar = bar_cls(it, total=steps_per_epoch, desc="epoch %d/%d" % (epoch, config.epochs), unit="batch",
@@ -303,13 +351,23 @@ def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
         loss_sum, seen = 0.0, 0
         for scan, goal, target in bar:
             lr = lr_at(step, total_steps, config)
-            loss = train_step(model, opt, scan, goal, target, lr, config.grad_clip)
-            step += 1
             b = int(target.shape[0])
-            loss_sum += float(loss) * b
-            seen += b
+            if dctx.enabled:
+                if b >= dctx.world_size:
+                    sq = _sharded_step(net, opt, scan, goal, target, lr, config.grad_clip, dctx)
+                    loss_sum += float(sq) / 2.0
+                    seen += len(range(b)[distributed.shard(b, dctx)])
+                step += 1
+            else:
+                loss = train_step(model, opt, scan, goal, target, lr, config.grad_clip)
+                step += 1
+                loss_sum += float(loss) * b
+                seen += b
             if bar_cls and step % 10 == 0:
-                bar.set_postfix(loss="%.4f" % (loss_sum / seen), lr="%.1e" % lr)
+                bar.set_postfix(loss="%.4f" % (loss_sum / max(1, seen)), lr="%.1e" % lr)
+        if dctx.enabled:
+            loss_sum, seen_all = distributed.sum_across([loss_sum, seen], dctx, device=_collective_device(device))
+            seen = int(round(seen_all))
         train_time = time.perf_counter() - t0
         if bar_cls:
             bar.close()
@@ -328,27 +386,35 @@ def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
         if crit < best["val"]:
             best = {"val": crit, "epoch": epoch}
             training_info["best_epoch"] = epoch
-            save_checkpoint(paths["best"], model, mc, spec, scale[0], scale[1], data=data_summary,
-                            training=training_info)
+            if main:
+                save_checkpoint(paths["best"], model, mc, spec, scale[0], scale[1], data=data_summary,
+                                training=training_info)
         resume_state = {"epoch": epoch, "step": step, "optimizer": opt.state_dict(), "history": history,
                         "best": best, "torch_rng": torch.get_rng_state(), "train_config": asdict(config),
                         "fingerprint": fingerprint, "data_desc": "%d samples, %d bags" % (len(ds), len(ds.bags))}
-        save_checkpoint(paths["last"], model, mc, spec, scale[0], scale[1], data=data_summary,
-                        training=training_info, resume=resume_state)
         summary.update({"epochs_done": epoch, "best_epoch": best["epoch"], "best_loss": best["val"],
                         "history": history, "data": {k: v for k, v in data_summary.items() if k != "bag_names"},
                         "train_samples_per_s": _median([h["samples_per_s"] for h in history])})
-        atomic_write_text(paths["log"], json.dumps(summary, indent=1, sort_keys=True))
-        _plot(history, paths["png"], "%s (%d params)" % (mc.arch, n_params))
-        log.info("epoch %d: train %.5f val %s (%.0f samples/s)", epoch, train_loss,
-                 "%.5f" % val if len(va) else "-", rec["samples_per_s"] or 0)
+        if main:
+            save_checkpoint(paths["last"], model, mc, spec, scale[0], scale[1], data=data_summary,
+                            training=training_info, resume=resume_state)
+            atomic_write_text(paths["log"], json.dumps(summary, indent=1, sort_keys=True))
+            _plot(history, paths["png"], "%s (%d params)" % (mc.arch, n_params))
+            log.info("epoch %d: train %.5f val %s (%.0f samples/s)", epoch, train_loss,
+                     "%.5f" % val if len(va) else "-", rec["samples_per_s"] or 0)
     if start_epoch > config.epochs:  # resumed a finished run
         summary.update({"epochs_done": config.epochs, "best_epoch": best["epoch"], "best_loss": best["val"],
                         "history": history,
                         "train_samples_per_s": _median([h["samples_per_s"] for h in history])})
-    if not os.path.exists(paths["best"]):
+    distributed.barrier(dctx)
+    if main and not os.path.exists(paths["best"]):
         raise CheckpointError("%s was not written" % paths["best"])
     return summary
+
+
+def _collective_device(device: torch.device) -> str:
+    """Where the tensors of a collective live: the GPU for nccl, the CPU for gloo."""
+    return str(device) if device.type == "cuda" else "cpu"
 
 
 def _median(xs: List[Optional[float]]) -> Optional[float]:
