@@ -13,8 +13,9 @@ from lics.learning.dataset import synthetic_dataset
 from lics.learning.models import ModelConfig
 from lics.learning.train import TrainConfig, train
 
-# The same global batches in the same order: only float summation order differs (observed ~1e-7 relative).
-LOSS_RTOL = 1e-5
+# The same global batches in the same order: only float summation order differs (observed ~1e-7 relative for this model;
+# docs/cluster.md: up to 8e-5 for the default Transformer, whose threads sum in another order).
+LOSS_RTOL = 1e-4
 
 
 def test_two_processes_match_one_process_with_the_same_global_batch(tmp_path, capsys):

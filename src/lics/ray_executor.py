@@ -90,8 +90,9 @@ class RayExecutor:
             kwargs: Dict[str, Any] = {"log_to_driver": self._log_to_driver, "logging_level": logging.WARNING}
             if self._address:
                 kwargs["address"] = self._address
-            else:
-                kwargs.update(num_cpus=int(self._workers or os.cpu_count() or 1), include_dashboard=False)
+            else:  # "local": a new cluster even where `ray start` ran (ray.init() would join that one)
+                kwargs.update(address="local", num_cpus=int(self._workers or os.cpu_count() or 1),
+                              include_dashboard=False)
             try:
                 ray.init(**kwargs)
             except (ConnectionError, RuntimeError, ValueError) as exc:
