@@ -409,6 +409,14 @@ def _train(ds: DemoDataset, paths: Dict[str, str], mc: ModelConfig, spec: InputS
     distributed.barrier(dctx)
     if main and not os.path.exists(paths["best"]):
         raise CheckpointError("%s was not written" % paths["best"])
+    # the run time (robot, node, benchmarks) loads NAME.onnx + NAME.runtime.json: keep them in step with NAME.pt
+    if main:  # rank 0 alone writes files
+        from lics.learning.export import ExportError, export_runtime
+
+        try:
+            summary["runtime"] = export_runtime(paths["best"])
+        except ExportError as exc:
+            raise CheckpointError("%s: the run-time export failed: %s" % (paths["best"], exc)) from None
     return summary
 
 
