@@ -21,7 +21,7 @@ from lics.ray_executor import RayExecutor, import_ray  # noqa: E402
 @pytest.fixture(scope="module")
 def cluster():
     """One local Ray cluster of 2 CPUs for the whole module (starting one costs seconds)."""
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     try:
         yield
     finally:

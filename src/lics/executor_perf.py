@@ -64,7 +64,7 @@ def measure(quick: bool = False) -> Dict[str, Any]:
         started_here = not ray.is_initialized()
         t0 = time.perf_counter()
         if started_here:
-            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+            ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
         ray_start_s = time.perf_counter() - t0
         executors = {"local1": SerialExecutor(), "local2": LocalProcessExecutor(2),
                      "ray1": RayExecutor(workers=1), "ray2": RayExecutor(workers=2)}
