@@ -56,7 +56,7 @@ def _config(tmp_path, **kw):
 
 
 def test_bench_on_ray_equals_the_local_executor_trial_for_trial(cluster, tmp_path):
-    cfg = _config(tmp_path)
+    cfg = _config(tmp_path, split="0-2")
     local = run_bench(cfg, executor=make_executor(1), progress=False)
     ex = RayExecutor(workers=2)
     try:
@@ -64,7 +64,7 @@ def test_bench_on_ray_equals_the_local_executor_trial_for_trial(cluster, tmp_pat
     finally:
         ex.close()
     assert ray.is_initialized()  # an executor that joined a running cluster leaves it running
-    assert len(remote.trials) == 16
+    assert len(remote.trials) == 12
     assert _strip(remote.trials) == _strip(local.trials)
     assert remote.aggregates == local.aggregates
 
@@ -108,7 +108,7 @@ def _fails_on_one(x):
     return x
 
 
-def test_record_and_dataset_on_ray_equal_the_local_run(cluster, tmp_path):
+def test_record_and_dataset_on_ray_equal_the_local_run(cluster, tmp_path, capsys):
     from lics.data.reader import ReaderConfig, find_bags, read_bags
     from lics.data.record import RecordConfig, record
     from lics.world import generate_world, write_world
@@ -133,6 +133,13 @@ def test_record_and_dataset_on_ray_equal_the_local_run(cluster, tmp_path):
     remote = read_bags(paths, ReaderConfig(), root=str(tmp_path / "ray"), executor=ex)
     assert (serial.scans == remote.scans).all() and (serial.actions == remote.actions).all()
     assert serial.bags == remote.bags
+
+    from lics.cli import main
+
+    npz = tmp_path / "ray.npz"
+    assert main(["dataset", "--data", str(tmp_path / "ray"), "--out", str(npz), "--executor", "ray",
+                 "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out)["samples"] == len(serial)
 
 
 def test_cli_bench_on_ray_writes_the_same_results_and_resumes(cluster, tmp_path, capsys):
