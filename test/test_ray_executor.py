@@ -167,3 +167,16 @@ def test_missing_ray_is_one_clear_error(monkeypatch):
 def test_ray_address_without_the_ray_executor_is_an_error():
     with pytest.raises(ExecutorError, match="add --executor ray"):
         make_executor(2, "local", "auto")
+
+
+def test_only_a_given_workers_option_caps_a_ray_cluster():
+    import argparse
+
+    from lics.executor import executor_from_args
+
+    def ex(argv, workers):
+        return executor_from_args(argparse.Namespace(_argv=argv, workers=workers, executor="ray", ray_address="auto"))
+
+    assert ex(["record", "--executor", "ray"], 8)._workers is None  # record's default (local cores) is not a cap
+    assert ex(["record", "--executor", "ray", "--workers", "3"], 3)._workers == 3
+    assert ex(["record", "--workers=4"], 4)._workers == 4

@@ -146,10 +146,25 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray-address", default="",
                         help="with --executor ray: 'auto' (the cluster this node joined), HOST:6379, "
                              "ray://HOST:10001, or empty (default) for a local cluster of --workers CPUs "
-                             "(every core when --workers is 1)")
+                             "(every core without --workers); a given --workers N >= 2 caps the tasks in flight")
+
+
+def _given(args: argparse.Namespace, option: str) -> bool:
+    """Whether ``option`` was on the command line (``lics.cli.main`` keeps it in ``args._argv``)."""
+    argv = getattr(args, "_argv", None)
+    if argv is None:
+        return True
+    return any(a == option or a.startswith(option + "=") for a in argv)
 
 
 def executor_from_args(args: argparse.Namespace) -> Any:
-    """:func:`make_executor` of ``args.workers``, ``args.executor`` and ``args.ray_address``."""
-    return make_executor(getattr(args, "workers", 1), getattr(args, "executor", "local"),
-                         getattr(args, "ray_address", "") or "")
+    """:func:`make_executor` of ``args.workers``, ``args.executor`` and ``args.ray_address``.
+
+    With Ray, only a ``--workers`` given on the command line caps the tasks in flight: the subcommands' defaults
+    (e.g. the cores of this machine for ``lics record``) must not throttle a cluster of many nodes.
+    """
+    kind = getattr(args, "executor", "local")
+    workers = getattr(args, "workers", 1)
+    if kind == "ray" and not _given(args, "--workers"):
+        workers = 1
+    return make_executor(workers, kind, getattr(args, "ray_address", "") or "")
