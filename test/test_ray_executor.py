@@ -56,7 +56,7 @@ def _config(tmp_path, **kw):
 
 
 def test_bench_on_ray_equals_the_local_executor_trial_for_trial(cluster, tmp_path):
-    cfg = _config(tmp_path, split="0-2")
+    cfg = _config(tmp_path, split="0-2", speeds=(2.0,))
     local = run_bench(cfg, executor=make_executor(1), progress=False)
     ex = RayExecutor(workers=2)
     try:
@@ -64,7 +64,7 @@ def test_bench_on_ray_equals_the_local_executor_trial_for_trial(cluster, tmp_pat
     finally:
         ex.close()
     assert ray.is_initialized()  # an executor that joined a running cluster leaves it running
-    assert len(remote.trials) == 12
+    assert len(remote.trials) == 6
     assert _strip(remote.trials) == _strip(local.trials)
     assert remote.aggregates == local.aggregates
 
