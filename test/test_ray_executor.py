@@ -98,14 +98,9 @@ def test_a_worker_killed_mid_trial_is_retried_and_the_totals_match(cluster, tmp_
 
 def test_a_task_error_is_an_executor_error_naming_the_task(cluster):
     ex = RayExecutor(workers=2)
-    with pytest.raises(ExecutorError, match="task 1 failed"):
-        list(ex.run(_fails_on_one, [0, 1, 2]))
-
-
-def _fails_on_one(x):
-    if x == 1:
-        raise ValueError("bad task")
-    return x
+    # a builtin as the task function: Ray workers import the package, not this test module
+    with pytest.raises(ExecutorError, match="task 1 failed in a Ray worker: ValueError: invalid literal"):
+        list(ex.run(int, ["0", "x", "2"]))
 
 
 def test_record_and_dataset_on_ray_equal_the_local_run(cluster, tmp_path, capsys):

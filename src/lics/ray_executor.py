@@ -125,7 +125,10 @@ class RayExecutor:
                     try:
                         value = ray.get(ref)
                     except ray.exceptions.RayTaskError as exc:
-                        raise ExecutorError("task %d failed in a Ray worker: %s" % (i, exc)) from None
+                        LOG.info("task %d: the worker's traceback:\n%s", i, exc)
+                        cause = getattr(exc, "cause", None) or exc
+                        raise ExecutorError("task %d failed in a Ray worker: %s: %s"
+                                            % (i, type(cause).__name__, cause)) from None
                     except ray.exceptions.RayError as exc:  # worker or node lost more than max_retries times
                         raise ExecutorError("task %d was lost (%s: %s); the results so far are kept"
                                             % (i, type(exc).__name__, exc)) from None
