@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 
 import pytest
 
-from lics.bench import BenchConfig, expand_tasks, prepare_worlds, read_journal, run_bench, task_key
+from lics import bench
+from lics.bench import BenchConfig, code_fingerprint, expand_tasks, prepare_worlds, read_journal, run_bench, task_key
 from lics.cli import main
 from lics.executor import SerialExecutor
 
@@ -88,8 +91,27 @@ def test_a_changed_setting_reruns_only_what_it_changes(tmp_path):
     res = run_bench(more, executor=ex, progress=False, journal=str(journal))
     assert ex.ran == 6 and res.resumed == 6  # the 1.0 m/s half is reused, the 2.0 m/s half runs
     folder, indices = prepare_worlds(more)
-    keys = {task_key(t) for t in expand_tasks(more, folder, indices)}
+    keys = {task_key(t, code_fingerprint()) for t in expand_tasks(more, folder, indices)}
     assert keys <= set(read_journal(str(journal)))
+
+
+def test_changed_code_or_a_rewritten_model_file_reruns_the_trials(tmp_path, monkeypatch):
+    cfg = _config(tmp_path)
+    journal = tmp_path / "trials.jsonl"
+    run_bench(cfg, progress=False, journal=str(journal))
+    monkeypatch.setattr(bench, "code_fingerprint", lambda: "other code")
+    ex = CountingExecutor()
+    assert run_bench(cfg, executor=ex, progress=False, journal=str(journal)).resumed == 0 and ex.ran == 12
+
+    model = tmp_path / "m.pt"
+    model.write_bytes(b"weights 1")
+    folder, indices = prepare_worlds(cfg)
+    task = dataclasses.replace(expand_tasks(cfg, folder, indices)[0], options={"model": str(model)})
+    before = task_key(task, "c")
+    model.write_bytes(b"weights 2, retrained")
+    os.utime(str(model), ns=(1, 1))
+    assert task_key(task, "c") != before
+    assert task_key(task, "c") == task_key(task, "c") != task_key(task, "d")
 
 
 def test_cli_resumes_from_trials_jsonl_and_fresh_starts_over(tmp_path, capsys):

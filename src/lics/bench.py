@@ -15,11 +15,12 @@ writes the run folder:
   planner).
 
 Resume: with ``journal`` (the CLI's ``OUT/trials.jsonl``) every finished trial is appended to that file the
-moment it arrives (one JSON line, flushed and fsynced), keyed by a hash of its whole :class:`TrialTask`. A run
+moment it arrives (one JSON line, flushed and fsynced), keyed by a hash of its whole :class:`TrialTask`, of the
+files its options name (size, mtime) and of the package's sources (:func:`code_fingerprint`). A run
 started again with the same arguments reads the journal first and runs only the tasks it lacks: an interrupted
 run (Ctrl-C, a dead node, a killed driver) loses at most the trials in flight, and a trial is never counted twice
 (the first line of a key wins; a torn last line is ignored). A changed argument changes the keys it touches, so
-those trials run again.
+those trials run again; changed code or a retrained model file runs them all again.
 
 Determinism: trial ``k`` on world ``w`` gets the seed ``trial_seed(seed, w, k)`` (the same for every policy,
 planner and speed: paired comparisons), so results are identical for a given seed whatever the worker count.
@@ -48,6 +49,7 @@ __all__ = [
     "BenchResult",
     "TrialTask",
     "aggregate_trials",
+    "code_fingerprint",
     "expand_tasks",
     "prepare_worlds",
     "read_journal",
@@ -178,10 +180,38 @@ def trial_seed(seed: int, world_idx: int, trial: int) -> int:
     return int(ss.generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def task_key(task: TrialTask) -> str:
-    """A hash of everything that decides a trial's result (the world folder as an absolute path)."""
+def code_fingerprint() -> str:
+    """A hash of the package's Python sources (committed or not): a trial of other code is another trial."""
+    root = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha1()
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(files):
+            if name.endswith(".py"):
+                path = os.path.join(folder, name)
+                h.update(os.path.relpath(path, root).encode("utf-8"))
+                with open(path, "rb") as f:
+                    h.update(f.read())
+    return h.hexdigest()[:16]
+
+
+def _file_stamps(task: TrialTask) -> Dict[str, List[int]]:
+    """Size and mtime of every option value that names a file (a model): a retrained model reruns its trials."""
+    out: Dict[str, List[int]] = {}
+    for value in list(task.options.values()) + list(task.planner_options.values()):
+        if isinstance(value, str) and os.path.isfile(value):
+            st = os.stat(value)
+            out[os.path.abspath(value)] = [int(st.st_size), int(st.st_mtime_ns)]
+    return out
+
+
+def task_key(task: TrialTask, code: str = "") -> str:
+    """A hash of everything that decides a trial's result: the task (the world folder as an absolute path),
+    the files its options name, and ``code`` (:func:`code_fingerprint`)."""
     d = asdict(task)
     d["world_dir"] = os.path.abspath(task.world_dir)
+    d["_files"] = _file_stamps(task)
+    d["_code"] = code
     return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode("utf-8")).hexdigest()[:20]
 
 
@@ -471,7 +501,8 @@ def run_bench(
     executor = executor or SerialExecutor()
     t0 = time.perf_counter()
     records: List[Optional[Dict[str, Any]]] = [None] * len(tasks)
-    keys = [task_key(t) for t in tasks]
+    code = code_fingerprint() if journal else ""
+    keys = [task_key(t, code) for t in tasks]
     done_before = read_journal(journal) if journal else {}
     todo = []
     for i, key in enumerate(keys):
