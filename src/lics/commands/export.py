@@ -1,10 +1,5 @@
 """``lics export``: a checkpoint to ONNX and/or TorchScript for a CPU-only robot computer.
 
-Examples::
-
-    lics export --model models/lics.pt --onnx                 # writes models/lics.onnx
-    lics export --model models/lics.pt --onnx out/lics.onnx --torchscript out/lics.ts --bench
-
 ``--onnx`` (the default) writes the run-time artifact: ``NAME.onnx`` and its manifest ``NAME.runtime.json``
 (architecture, input spec, action scales, the sha256 of the ONNX bytes and of the checkpoint, probe outputs),
 which the torch-free run time (``LicsPolicy``, ``lics_node``) loads and verifies.
@@ -18,9 +13,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 
-__all__ = ["add_arguments", "run"]
+from lics.commands.common import UserError, check_model, check_output_file
+
+__all__ = ["EXAMPLES", "add_arguments", "run"]
+
+EXAMPLES = """
+  lics export --model models/lics.pt --onnx                 # writes models/lics.onnx
+  lics export --model models/lics.pt --onnx out/lics.onnx --torchscript out/lics.ts --bench
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,16 +54,21 @@ def run(args: argparse.Namespace) -> int:
 
     if args.onnx is None and args.torchscript is None and not args.bench:
         args.onnx = ""
-    stem = os.path.splitext(args.model)[0]
+    model_path = check_model(args.model, "--model")
+    stem = os.path.splitext(model_path)[0]
+    if args.onnx is not None:
+        check_output_file(args.onnx or stem + ".onnx", "--onnx")
+    if args.torchscript is not None:
+        check_output_file(args.torchscript or stem + ".ts", "--torchscript")
     out = {"model": args.model}
     try:
-        ck = load_checkpoint(args.model)
+        ck = load_checkpoint(model_path)
         beams = ck.config.beams
         runners = [TorchRunner(ck.model, beams)]
         graph, batch1 = (ck.model, False) if args.dynamic_batch else inference_graph(ck.model)
         out["batch"] = "1" if batch1 else "dynamic"
         if args.onnx is not None:
-            written = export_runtime(args.model, onnx_path=args.onnx or None, dynamic_batch=args.dynamic_batch)
+            written = export_runtime(model_path, onnx_path=args.onnx or None, dynamic_batch=args.dynamic_batch)
             out.update(written)
             with open(written["onnx"], "rb") as f:
                 runners.append(OnnxRunner(None, beams, onnx_bytes=f.read()))
@@ -82,7 +88,6 @@ def run(args: argparse.Namespace) -> int:
                 us = time_runner(r, beams, calls=2000)
                 out["bench_us_p50"][r.name] = round(float(np.median(us)), 1)
     except (CheckpointError, ExportError) as exc:
-        print("lics export: %s" % exc, file=sys.stderr)
-        return 2
+        raise UserError(str(exc)) from None
     print(json.dumps(out, indent=1, sort_keys=True))
     return 0
