@@ -161,7 +161,7 @@ def executor_from_args(args: argparse.Namespace) -> Any:
     """:func:`make_executor` of ``args.workers``, ``args.executor`` and ``args.ray_address``.
 
     With Ray, only a ``--workers`` given on the command line caps the tasks in flight: the subcommands' defaults
-    (e.g. the cores of this machine for ``lics record``) must not throttle a cluster of many nodes.
+    (e.g. the local core count for ``lics record``) must not throttle a cluster of many nodes.
     """
     kind = getattr(args, "executor", "local")
     workers = getattr(args, "workers", 1)
