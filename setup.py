@@ -2,7 +2,7 @@
 
 ``pip install .`` gives the run time (no torch: requirements-runtime.txt, Python 3.8 and newer);
 ``pip install .[train]`` adds training, export, recording and plots (torch, onnx, rosbags, matplotlib, tqdm:
-the pins of requirements.txt, for Python 3.11).
+the pins of requirements.txt, for Python 3.11); ``.[cluster]`` adds Ray for ``--executor ray``.
 """
 
 import os
@@ -29,7 +29,8 @@ setup(
     install_requires=_requirements("requirements-runtime.txt"),
     extras_require={
         "train": [_PINS[n] for n in ("torch", "onnx", "rosbags", "matplotlib", "tqdm")],
-        "dev": [_PINS[n] for n in ("pytest", "ruff")],
+        "dev": [_PINS[n] for n in ("pytest", "ruff", "spython")],
+        "cluster": [_PINS["ray"]],
     },
     entry_points={"console_scripts": ["lics = lics.cli:main"]},
 )
