@@ -2,7 +2,9 @@
 and the shared vectors in ``test/safety_vectors.json`` (the gtest of the C++ twin reads the same file).
 
 ``python test/test_safety.py --regenerate`` rewrites the ``reference`` cases of the vector file from the Python
-implementation (the ``hand`` cases, whose expectations were worked out by hand, are kept as they are).
+implementation (the ``hand`` cases, whose expectations were worked out by hand, are kept as they are), and the
+``scan_cases`` (whole scans with beams without data, blind sensors, a mirrored description) from
+:data:`SCAN_SCENES`, each checked against the verdict it is meant to show.
 """
 
 from __future__ import annotations
@@ -18,17 +20,20 @@ import numpy as np
 import pytest
 
 from lics.safety import (
+    BlindScanMonitor,
     SafetyCheck,
     SafetyConfig,
     SafetyError,
     Verdict,
     collision_times,
     roi_mask,
+    scan_returns,
     time_to_collision,
 )
 from lics.types import Action, Pose2D, Scan, ScanSpec
 
 VECTORS = pathlib.Path(__file__).resolve().parent / "safety_vectors.json"
+BARN_ANGLES = -2.35619 + (4.71238 / 719) * np.arange(720)
 CFG = SafetyConfig()
 A, B = CFG.half_length, CFG.half_width  # 0.284, 0.245
 
@@ -166,15 +171,45 @@ def test_scaled_command_is_free_for_exactly_the_horizon():
     assert n_scaled > 5
 
 
-def test_filter_uses_scan_geometry_and_ignores_invalid_beams():
+def test_filter_uses_scan_geometry_and_beams_without_data_block():
     spec = ScanSpec(beams=5, angle_min=-0.2, angle_max=0.2, mount=Pose2D(0.055, 0.0, 0.0))
-    ranges = np.array([np.nan, np.inf, 0.0, 40.0, 5.0])  # nothing valid within 5 m ... but 5.0 at +0.2 rad
     check = SafetyCheck(CFG)
-    assert check.filter(Scan(ranges, spec), Action(1.0, 0.0)) == Action(1.0, 0.0)
+    free = np.array([np.inf, np.inf, 40.0, np.inf, 5.0])  # no return (inf, beyond range_max), one far return
+    assert check.filter(Scan(free, spec), Action(1.0, 0.0)) == Action(1.0, 0.0)
+    for bad in (np.nan, 0.0, -1.0, 0.05):  # no data straight ahead: never free
+        ranges = free.copy()
+        ranges[2] = bad
+        out, decision = check.decide(Scan(ranges, spec), Action(1.0, 0.0))
+        assert out.v <= 0.0 and decision.verdict in (Verdict.STOP, Verdict.BACK_UP), (bad, decision)
+        assert "without data" in decision.reason
     wall = np.full(5, 0.5)  # 0.5 m from the laser, 0.555 m from base_link: ttc 0.271 s at 1 m/s
     out, decision = check.decide(Scan(wall, spec), Action(1.0, 0.0))
     assert decision.verdict == Verdict.SCALED
     assert out.v == pytest.approx((0.055 + 0.5 * math.cos(0.1) - A) / CFG.horizon, rel=0.05)
+
+
+def test_blind_monitor_tells_a_blind_sensor_from_open_space():
+    m = BlindScanMonitor(0.02)
+    assert m.update(0, 720), "a first scan that sees nothing is blind"
+    assert not m.update(400, 720)
+    assert m.update(0, 720), "from 400 returns to none at once: blind"
+    assert m.update(12, 720), "stays blind while the returns are few"
+    assert not m.update(300, 720)
+    # Leaving the obstacles behind: the count falls over many scans, never blind.
+    assert not any(m.update(n, 720) for n in [200, 100, 50, 30, 20, 14, 12, 9, 7, 5, 3, 1, 0, 0, 0])
+    assert not BlindScanMonitor(0.0).update(0, 720), "min_valid_fraction 0 turns it off"
+
+
+def test_invalid_rays_block_only_the_motions_they_cross():
+    """No data on the left (60°-135°): driving straight passes, turning left into it does not."""
+    ranges = np.full(720, 3.0)
+    ang = BARN_ANGLES
+    ranges[(ang > 1.05) & (ang < 2.36)] = np.nan
+    ret = scan_returns(ranges, -2.35619, 4.71238 / 719, 0.1, 30.0, Pose2D(0.055, 0.0, 0.0), CFG.max_range)
+    check = SafetyCheck(CFG)
+    assert check.check_returns(ret, 1.0, 0.0).verdict == Verdict.PASS
+    assert check.check_returns(ret, 0.5, 2.5).verdict != Verdict.PASS
+    assert check.check_returns(ret, 0.0, 2.0).verdict != Verdict.PASS, "rotating in place sweeps the unseen side"
 
 
 @pytest.mark.parametrize(
@@ -256,6 +291,117 @@ def test_vector(case):
         assert d.ttc == pytest.approx(expect["ttc"], abs=1e-9)
 
 
+# --- the shared scan vectors ----------------------------------------------------------------------------------------
+# Each scene: name, note, the verdict it must show, the monitor's state before it (previous valid count, blind),
+# the command, and the ranges as runs [value, count] over the BARN geometry (values "nan", "inf", "-inf" or metres).
+_FRONT45 = [[3.0, 198], ["nan", 324], [3.0, 198]]  # 45 % of the beams, centred straight ahead
+SCAN_SCENES: List[Dict[str, Any]] = [
+    {"name": "scan_all_inf_after_returns", "note": "every beam inf right after 400 returns: blind",
+     "intent": "stop", "monitor": [400, False], "v": 1.0, "w": 0.0, "ranges": [["inf", 720]]},
+    {"name": "scan_all_inf_first", "note": "the first scan sees nothing: blind", "intent": "stop",
+     "monitor": [-1, False], "v": 1.0, "w": 0.0, "ranges": [["inf", 720]]},
+    {"name": "scan_all_inf_open_space", "note": "returns faded out over earlier scans (leaving the field): free",
+     "intent": "pass", "monitor": [3, False], "v": 1.0, "w": 0.0, "ranges": [["inf", 720]]},
+    {"name": "scan_all_zero_covered", "note": "a covered sensor reads 0 everywhere", "intent": "stop",
+     "monitor": [400, False], "v": 1.0, "w": 0.0, "ranges": [[0.0, 720]]},
+    {"name": "scan_all_negative", "note": "every range negative", "intent": "stop", "monitor": [400, False],
+     "v": 1.0, "w": 0.3, "ranges": [[-1.0, 720]]},
+    {"name": "scan_all_nan", "note": "every range NaN", "intent": "stop", "monitor": [400, False], "v": 1.0,
+     "w": 0.0, "ranges": [["nan", 720]]},
+    {"name": "scan_blind_latched", "note": "still few returns after a blind scan: stays blind", "intent": "stop",
+     "monitor": [0, True], "v": 0.5, "w": 0.0, "ranges": [[2.0, 5], ["inf", 715]]},
+    {"name": "scan_blind_clears", "note": "enough returns again: blind clears", "intent": "pass",
+     "monitor": [0, True], "v": 1.0, "w": 0.0, "ranges": [[3.0, 720]]},
+    {"name": "scan_nan_front45", "note": "45 % NaN straight ahead, wall at 3 m elsewhere: blocked, backs up",
+     "intent": "back_up", "monitor": [720, False], "v": 1.0, "w": 0.0, "ranges": _FRONT45},
+    {"name": "scan_nan_front45_turning", "note": "45 % NaN ahead, turning: the corners could hit what it hides: "
+     "backs up", "intent": "back_up", "monitor": [720, False], "v": 1.0, "w": 1.0, "ranges": _FRONT45},
+    {"name": "scan_nan_left_straight", "note": "NaN over 60-135 deg left: straight ahead is free",
+     "intent": "pass", "monitor": [720, False], "v": 1.0, "w": 0.0,
+     "ranges": [[3.0, 512], ["nan", 208]]},
+    {"name": "scan_nan_left_turning", "note": "NaN over 60-135 deg left, turning hard left into it: stopped",
+     "intent": "stop", "monitor": [720, False], "v": 0.5, "w": 2.5, "ranges": [[3.0, 512], ["nan", 208]]},
+    {"name": "scan_below_range_min_ahead", "note": "20 beams ahead read 0.05 m (< range_min): blocked",
+     "intent": "back_up", "monitor": [720, False], "v": 0.8, "w": 0.0,
+     "ranges": [[3.0, 350], [0.05, 20], [3.0, 350]]},
+    {"name": "scan_beyond_range_max_free", "note": "finite readings beyond range_max are no return",
+     "intent": "pass", "monitor": [0, False], "v": 1.0, "w": 0.0, "ranges": [[35.0, 720]]},
+    {"name": "scan_post_ahead", "note": "a post 0.6 m ahead, a little left", "intent": "scaled",
+     "monitor": [720, False], "v": 1.0, "w": 0.0, "ranges": [[3.0, 350], [0.6, 12], [3.0, 358]]},
+    {"name": "scan_post_ahead_mirrored", "note": "the same scan described right to left (negative increment)",
+     "intent": "scaled", "monitor": [720, False], "v": 1.0, "w": 0.0, "mirrored": True,
+     "ranges": [[3.0, 358], [0.6, 12], [3.0, 350]]},
+]
+
+
+def _expand(runs: List[List[Any]]) -> np.ndarray:
+    out: List[float] = []
+    for value, count in runs:
+        out.extend([float(value)] * int(count))
+    return np.array(out, dtype=np.float64)
+
+
+def _scan_geometry(case: Dict[str, Any]) -> Dict[str, Any]:
+    inc = 4.71238 / 719
+    if case.get("mirrored"):
+        return {"angle_min": 2.35619, "angle_increment": -inc, "range_min": 0.1, "range_max": 30.0,
+                "mount": [0.055, 0.0, 0.0]}
+    return {"angle_min": -2.35619, "angle_increment": inc, "range_min": 0.1, "range_max": 30.0,
+            "mount": [0.055, 0.0, 0.0]}
+
+
+def _run_scan_case(case: Dict[str, Any], cfg: SafetyConfig):
+    scan = case["scan"]
+    ranges = _expand(scan["ranges"])
+    ret = scan_returns(ranges, scan["angle_min"], scan["angle_increment"], scan["range_min"], scan["range_max"],
+                       Pose2D(*scan["mount"]), cfg.max_range)
+    previous, blind = case["monitor"]
+    monitor = BlindScanMonitor(cfg.min_valid_fraction, previous, blind)
+    blind_now = monitor.update(ret.valid, ret.beams)
+    return ret, blind_now, SafetyCheck(cfg).check_returns(ret, case["v"], case["w"], blind_now)
+
+
+def _scan_cases() -> List[Dict[str, Any]]:
+    cases = []
+    for scene in SCAN_SCENES:
+        case: Dict[str, Any] = {"name": scene["name"], "note": scene["note"], "v": scene["v"], "w": scene["w"],
+                                "monitor": scene["monitor"]}
+        case["scan"] = dict(_scan_geometry(scene), ranges=scene["ranges"])
+        ret, blind, d = _run_scan_case(case, CFG)
+        assert d.verdict.label == scene["intent"], (scene["name"], d.reason)
+        expect = _decision_json(d)
+        expect.update({"blind": blind, "valid": ret.valid, "invalid": ret.invalid})
+        case["expect"] = expect
+        cases.append(case)
+    return cases
+
+
+def test_scan_vectors_match_their_intent_and_the_file():
+    vectors = _load_vectors()
+    assert [c["name"] for c in vectors["scan_cases"]] == [s["name"] for s in SCAN_SCENES]
+    for stored, scene in zip(vectors["scan_cases"], SCAN_SCENES):
+        assert stored["expect"]["verdict"] == scene["intent"], stored["name"]
+
+
+@pytest.mark.parametrize("case", _load_vectors().get("scan_cases", []), ids=lambda c: c["name"])
+def test_scan_vector(case):
+    ret, blind, d = _run_scan_case(case, SafetyConfig(**_load_vectors()["config"]))
+    expect = case["expect"]
+    assert (blind, ret.valid, ret.invalid) == (expect["blind"], expect["valid"], expect["invalid"])
+    assert d.verdict.label == expect["verdict"], d.reason
+    assert d.v == pytest.approx(expect["v"], abs=1e-9)
+    assert d.w == pytest.approx(expect["w"], abs=1e-9)
+    if expect["ttc"] is None:
+        assert math.isinf(d.ttc)
+    else:
+        assert d.ttc == pytest.approx(expect["ttc"], abs=1e-9)
+
+
+def test_a_mirrored_scan_gives_the_same_decision():
+    cases = {c["name"]: c for c in _load_vectors()["scan_cases"]}
+    assert cases["scan_post_ahead"]["expect"] == cases["scan_post_ahead_mirrored"]["expect"]
+
+
 def _reference_cases(seed: int = 2024) -> List[Dict[str, Any]]:
     """Random scenes (clusters of points around the robot) with the Python implementation's decisions."""
     rng = np.random.default_rng(seed)
@@ -294,6 +440,10 @@ def _write_vectors(vectors: Dict[str, Any]) -> None:
     lines.append('  "cases": [')
     body = ["    " + json.dumps(c, separators=(", ", ": ")) for c in vectors["cases"]]
     lines.append(",\n".join(body))
+    lines.append("  ],")
+    lines.append('  "scan_cases": [')
+    body = ["    " + json.dumps(c, separators=(", ", ": ")) for c in vectors.get("scan_cases", [])]
+    lines.append(",\n".join(body))
     lines.append("  ]")
     lines.append("}")
     VECTORS.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -303,6 +453,8 @@ def _regenerate() -> None:
     vectors = _load_vectors()
     hand = [c for c in vectors["cases"] if c["source"] == "hand"]
     vectors["cases"] = hand + _reference_cases()
+    vectors["config"] = {f: getattr(CFG, f) for f in CFG.__dataclass_fields__}
+    vectors["scan_cases"] = _scan_cases()
     _write_vectors(vectors)
     print("wrote %d hand + %d reference cases to %s" % (len(hand), len(vectors["cases"]) - len(hand), VECTORS))
 

@@ -176,7 +176,7 @@ void applyConfig(const Json& j, lics::SafetyConfig* cfg) {
       {"stop_ttc", &cfg->stop_ttc},     {"rotate_min_w", &cfg->rotate_min_w},
       {"backup_speed", &cfg->backup_speed}, {"backup_clearance", &cfg->backup_clearance},
       {"steer_range", &cfg->steer_range}, {"steer_step", &cfg->steer_step},
-      {"max_range", &cfg->max_range},
+      {"max_range", &cfg->max_range},   {"min_valid_fraction", &cfg->min_valid_fraction},
   };
   size_t used = 0;
   for (const auto& f : fields) {
@@ -227,6 +227,59 @@ TEST(SharedVectors, CppMatchesPythonReference) {
     ++verdicts[lics::verdictName(d.verdict)];
   }
   EXPECT_EQ(verdicts.size(), 6u) << "every verdict appears in the vectors";
+}
+
+double rangeValue(const Json& v) {
+  if (v.type == Json::Type::kString) {
+    if (v.string == "nan") return std::numeric_limits<double>::quiet_NaN();
+    if (v.string == "inf") return kInf;
+    if (v.string == "-inf") return -kInf;
+    throw std::runtime_error("bad range value " + v.string);
+  }
+  return v.num();
+}
+
+TEST(SharedVectors, ScanCasesMatchPythonReference) {
+  const Json vectors = loadVectors();
+  lics::SafetyConfig cfg;
+  applyConfig(vectors["config"], &cfg);
+  const auto& cases = vectors["scan_cases"].array;
+  ASSERT_GE(cases.size(), 10u);
+  std::map<std::string, lics::SafetyDecision> by_name;
+  for (const Json& c : cases) {
+    const std::string name = c["name"].string;
+    const Json& scan = c["scan"];
+    std::vector<float> ranges;  // float, as in sensor_msgs/LaserScan
+    for (const Json& run : scan["ranges"].array) {
+      const double value = rangeValue(run.array.at(0));
+      for (int k = 0; k < static_cast<int>(run.array.at(1).num()); ++k) ranges.push_back(static_cast<float>(value));
+    }
+    const auto& mount = scan["mount"].array;
+    const lics::ScanReturns ret =
+        lics::scanReturns(ranges, scan["angle_min"].num(), scan["angle_increment"].num(), scan["range_min"].num(),
+                          scan["range_max"].num(), mount.at(0).num(), mount.at(1).num(), mount.at(2).num(), cfg);
+    const auto& monitor = c["monitor"].array;
+    lics::BlindScanMonitor m(cfg.min_valid_fraction, static_cast<int>(monitor.at(0).num()), monitor.at(1).boolean);
+    const bool blind = m.update(ret.valid, ret.beams);
+    const lics::SafetyDecision d = lics::checkReturns(ret, c["v"].num(), c["w"].num(), blind, cfg);
+    const Json& e = c["expect"];
+    EXPECT_EQ(blind, e["blind"].boolean) << name;
+    EXPECT_EQ(ret.valid, static_cast<int>(e["valid"].num())) << name;
+    EXPECT_EQ(ret.invalid(), static_cast<int>(e["invalid"].num())) << name;
+    EXPECT_EQ(std::string(lics::verdictName(d.verdict)), e["verdict"].string) << name;
+    // Ranges are float32 here (as on the wire) and float64 in the Python reference: metres agree to ~1e-7.
+    EXPECT_NEAR(d.v, e["v"].num(), 1e-6) << name;
+    EXPECT_NEAR(d.w, e["w"].num(), 1e-6) << name;
+    if (e["ttc"].type == Json::Type::kNull) {
+      EXPECT_TRUE(std::isinf(d.ttc)) << name << ": ttc " << d.ttc;
+    } else {
+      EXPECT_NEAR(d.ttc, e["ttc"].num(), 1e-6) << name;
+    }
+    by_name[name] = d;
+  }
+  ASSERT_TRUE(by_name.count("scan_post_ahead") && by_name.count("scan_post_ahead_mirrored"));
+  EXPECT_EQ(by_name["scan_post_ahead"].verdict, by_name["scan_post_ahead_mirrored"].verdict);
+  EXPECT_NEAR(by_name["scan_post_ahead"].v, by_name["scan_post_ahead_mirrored"].v, 1e-6);
 }
 
 TEST(CollisionTime, LinearClosedForm) {

@@ -15,6 +15,13 @@
 // blocked → rotate in place with
 // the commanded ω if |ω| ≥ rotate_min_w and that rotation is free for Δt; else back up at backup_speed when
 // driving forward with the nearest point ahead closer than backup_clearance and backing up is free; else stop.
+//
+// Scans (scanReturns, checkReturns): a beam is a return (finite, in [range_min, range_max]), no return (+inf or
+// beyond range_max: free), or no data (NaN, -inf, zero, negative, below range_min). A beam without data is never
+// free: its ray, sampled every kInvalidRayStep from range_min out to what the command can reach within the
+// horizon, counts as obstacle points (samples inside the footprint left out), so it blocks only the motions whose
+// swept region it crosses. BlindScanMonitor latches "blind" when the valid returns suddenly fall below
+// min_valid_fraction of the beams (every beam inf, zero or NaN at once); a blind scan stops every command.
 #pragma once
 
 #include <Eigen/Core>
@@ -32,6 +39,8 @@ using Points2 = Eigen::Matrix<double, 2, Eigen::Dynamic>;
 
 /// |ω| below this is linear motion, rad/s (same constant as LINEAR_W_EPS in safety.py).
 constexpr double kLinearWEps = 1e-6;
+/// Spacing of the obstacle points along the ray of a beam without data, m (INVALID_RAY_STEP in safety.py).
+constexpr double kInvalidRayStep = 0.05;
 
 struct SafetyConfig {
   double length = 0.508;            // l: footprint along x, centred on base_link, m
@@ -45,6 +54,7 @@ struct SafetyConfig {
   double steer_range = 1.0;         // a blocked arc may become a free one this far in ω at the same v (0: off), rad/s
   double steer_step = 0.1;          // ω spacing of the candidate arcs, rad/s
   double max_range = 5.0;           // returns farther than this are ignored, m
+  double min_valid_fraction = 0.02; // fewer valid returns than this fraction of the beams, suddenly: blind (0: off)
 
   double halfLength() const { return 0.5 * length + margin; }
   double halfWidth() const { return 0.5 * width + margin; }
@@ -71,6 +81,8 @@ struct SafetyConfig {
       return "safety steer_range=" + std::to_string(steer_range) + " must be a finite number >= 0";
     if (!non_negative(steer_step))
       return "safety steer_step=" + std::to_string(steer_step) + " must be a finite number >= 0";
+    if (!(std::isfinite(min_valid_fraction) && min_valid_fraction >= 0.0 && min_valid_fraction <= 1.0))
+      return "safety min_valid_fraction=" + std::to_string(min_valid_fraction) + " must be in [0, 1]";
     if (steer_range > 0.0 && steer_step <= 0.0)
       return "safety steer_step=" + std::to_string(steer_step) + " must be > 0 when steer_range > 0";
     if (stop_ttc > horizon)
@@ -251,6 +263,121 @@ inline SafetyDecision decideFiltered(const Points2& pts, double v, double w, con
 /// Vets the command (v, w) against scan points in base_link (non-finite and far points are ignored).
 inline SafetyDecision check(const Points2& points, double v, double w, const SafetyConfig& cfg) {
   return decideFiltered(pointsInRange(points, cfg), v, w, cfg);
+}
+
+/// What one scan tells the check, in base_link (the twin of lics.safety.ScanReturns).
+struct ScanReturns {
+  Points2 points;                            // valid returns within max_range, m
+  Eigen::Vector2d origin = Eigen::Vector2d::Zero();  // the laser's position, m
+  Points2 invalid_dirs;                      // unit directions of the beams without data
+  double invalid_start = 0.0;                // where their rays start (range_min), m
+  int beams = 0;                             // the scan's beam count
+  int valid = 0;                             // beams that returned (at any distance up to range_max)
+  int invalid() const { return static_cast<int>(invalid_dirs.cols()); }
+};
+
+/// Splits a scan (beam i at angle_min + i * angle_increment in the laser frame, any sign of the increment) whose
+/// laser sits at (mount_x, mount_y, mount_yaw) in base_link into returns and beams without data.
+template <typename Ranges>
+ScanReturns scanReturns(const Ranges& ranges, double angle_min, double angle_increment, double range_min,
+                        double range_max, double mount_x, double mount_y, double mount_yaw, const SafetyConfig& cfg) {
+  const Eigen::Index n = static_cast<Eigen::Index>(ranges.size());
+  ScanReturns out;
+  out.beams = static_cast<int>(n);
+  out.origin = Eigen::Vector2d(mount_x, mount_y);
+  out.invalid_start = std::max(0.0, range_min);
+  out.points.resize(2, n);
+  out.invalid_dirs.resize(2, n);
+  Eigen::Index np = 0, ni = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double r = static_cast<double>(ranges[static_cast<size_t>(i)]);
+    const bool no_return = r == std::numeric_limits<double>::infinity() || (std::isfinite(r) && r > range_max);
+    const bool valid = std::isfinite(r) && r >= range_min && r <= range_max && r > 0.0;
+    if (no_return) continue;
+    const double a = angle_min + angle_increment * static_cast<double>(i) + mount_yaw;
+    const double c = std::cos(a), s = std::sin(a);
+    if (valid) {
+      ++out.valid;
+      if (r <= cfg.max_range) out.points.col(np++) = Eigen::Vector2d(mount_x + r * c, mount_y + r * s);
+    } else {
+      out.invalid_dirs.col(ni++) = Eigen::Vector2d(c, s);
+    }
+  }
+  out.points.conservativeResize(2, np);
+  out.invalid_dirs.conservativeResize(2, ni);
+  return out;
+}
+
+/// How far from base_link anything can matter to a command at speed v (steered and recovery variants included).
+inline double reach(double v, const SafetyConfig& cfg) {
+  return std::max(std::abs(v), cfg.backup_speed) * cfg.horizon + std::hypot(cfg.halfLength(), cfg.halfWidth());
+}
+
+/// Obstacle points along the rays of the beams without data, out to `reach_m` from base_link (samples every
+/// kInvalidRayStep from invalid_start; those inside the inflated footprint are left out).
+inline Points2 invalidRayPoints(const ScanReturns& ret, double reach_m, const SafetyConfig& cfg) {
+  if (ret.invalid() == 0) return Points2(2, 0);
+  const double limit = std::min(reach_m, cfg.max_range);
+  const double far = limit + ret.origin.norm();
+  const int k = std::max(1, static_cast<int>(std::floor((far - ret.invalid_start) / kInvalidRayStep + 1e-9)) + 1);
+  Points2 out(2, static_cast<Eigen::Index>(k) * ret.invalid_dirs.cols());
+  Eigen::Index m = 0;
+  const double a = cfg.halfLength(), b = cfg.halfWidth();
+  for (int j = 0; j < k; ++j) {
+    const double d = ret.invalid_start + kInvalidRayStep * static_cast<double>(j);
+    for (Eigen::Index i = 0; i < ret.invalid_dirs.cols(); ++i) {
+      const double px = ret.origin.x() + d * ret.invalid_dirs(0, i);
+      const double py = ret.origin.y() + d * ret.invalid_dirs(1, i);
+      if (std::hypot(px, py) <= limit && (std::abs(px) > a || std::abs(py) > b)) out.col(m++) = Eigen::Vector2d(px, py);
+    }
+  }
+  out.conservativeResize(2, m);
+  return out;
+}
+
+/// Tells a blind sensor from open space (the twin of lics.safety.BlindScanMonitor): a scan with fewer valid
+/// returns than min_valid_fraction of its beams is blind when it is the first one seen or its count fell below
+/// kDropRatio x the previous scan's minus kDropSlack; blind stays until a scan has enough returns again.
+class BlindScanMonitor {
+ public:
+  static constexpr double kDropRatio = 0.5;
+  static constexpr int kDropSlack = 5;  // beams
+
+  explicit BlindScanMonitor(double min_valid_fraction = 0.02, int previous = -1, bool blind = false)
+      : min_valid_fraction_(min_valid_fraction), previous_(previous), blind_(blind) {}
+
+  /// Takes one scan's counts; returns whether the sensor is judged blind now.
+  bool update(int valid, int beams) {
+    const bool few = beams > 0 && valid < min_valid_fraction_ * beams;
+    if (!few) {
+      blind_ = false;
+    } else if (previous_ < 0 || valid < kDropRatio * previous_ - kDropSlack) {
+      blind_ = true;
+    }
+    previous_ = valid;
+    return blind_;
+  }
+  bool blind() const { return blind_; }
+
+ private:
+  double min_valid_fraction_;
+  int previous_;
+  bool blind_;
+};
+
+/// Vets (v, w) against a scan split by scanReturns: blind stops; beams without data are obstacles along their rays.
+inline SafetyDecision checkReturns(const ScanReturns& ret, double v, double w, bool blind, const SafetyConfig& cfg) {
+  if (blind) {
+    SafetyDecision d;
+    d.ttc = 0.0;
+    return d;  // stop
+  }
+  if (!std::isfinite(v) || !std::isfinite(w) || ret.invalid() == 0) return check(ret.points, v, w, cfg);
+  const Points2 extra = invalidRayPoints(ret, reach(v, cfg), cfg);
+  Points2 all(2, ret.points.cols() + extra.cols());
+  all.leftCols(ret.points.cols()) = ret.points;
+  all.rightCols(extra.cols()) = extra;
+  return check(all, v, w, cfg);
 }
 
 }  // namespace lics

@@ -16,7 +16,10 @@ from lics.types import Path, Pose2D
 __all__ = [
     "GeometryError",
     "LocalGoal",
+    "RangeClasses",
+    "classify_ranges",
     "clean_ranges",
+    "fill_invalid",
     "local_goal",
     "resample_ranges",
 ]
@@ -135,6 +138,78 @@ def clean_ranges(ranges: np.ndarray, range_min: float, range_max: float, fill: f
     r = np.array(ranges, dtype=np.float64).reshape(-1)
     bad = ~np.isfinite(r) | (r < range_min) | (r > range_max)
     r[bad] = fill
+    return r
+
+
+class RangeClasses(Tuple[np.ndarray, np.ndarray, np.ndarray]):
+    """``(valid, no_return, invalid)``: three disjoint ``(H,)`` bool masks over a scan's beams.
+
+    - ``valid``: a finite return in ``[range_min, range_max]`` (something is there);
+    - ``no_return``: ``+inf`` or a finite reading beyond ``range_max`` (the beam saw nothing up to its limit:
+      free space, as the real driver reports it);
+    - ``invalid``: NaN, ``-inf``, zero, negative or below ``range_min`` (no data: a covered, dazzled or failing
+      sensor; it must never be read as free).
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, valid: np.ndarray, no_return: np.ndarray, invalid: np.ndarray) -> RangeClasses:
+        return tuple.__new__(cls, (valid, no_return, invalid))
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self[0]
+
+    @property
+    def no_return(self) -> np.ndarray:
+        return self[1]
+
+    @property
+    def invalid(self) -> np.ndarray:
+        return self[2]
+
+
+def classify_ranges(ranges: np.ndarray, range_min: float, range_max: float) -> RangeClasses:
+    """Tells "no return" (free) from "no data" (invalid) for every beam; see :class:`RangeClasses`.
+
+    Unlike :func:`clean_ranges` (which the simulator, the experts and the dataset features use, and which maps
+    both to "free"), this keeps invalid beams apart so the node and the safety check can treat them as blocked.
+    """
+    r = np.asarray(ranges, dtype=np.float64).reshape(-1)
+    with np.errstate(invalid="ignore"):
+        no_return = (r == np.inf) | (np.isfinite(r) & (r > range_max))
+        valid = np.isfinite(r) & (r >= range_min) & (r <= range_max) & (r > 0.0)
+    invalid = ~(valid | no_return)
+    return RangeClasses(valid, no_return, invalid)
+
+
+def fill_invalid(ranges: np.ndarray, invalid: np.ndarray, unknown_range: float) -> np.ndarray:
+    """Replaces invalid beams by an obstacle: the nearer of the closest non-invalid beams on either side, and
+    never farther than ``unknown_range`` (a beam with no data is never free).
+
+    Args:
+        ranges: ``(H,)`` ranges whose non-invalid beams are already cleaned (finite, clipped).
+        invalid: ``(H,)`` bool mask of the beams to fill.
+        unknown_range: the farthest an invalid beam may read, m.
+
+    Returns:
+        A new float64 ``(H,)`` array.
+    """
+    r = np.array(ranges, dtype=np.float64).reshape(-1)
+    bad = np.asarray(invalid, dtype=bool).reshape(-1)
+    if not bad.any():
+        return r
+    n = r.shape[0]
+    good = ~bad
+    fill = np.full(n, float(unknown_range))
+    if good.any():
+        idx = np.arange(n)
+        left = np.maximum.accumulate(np.where(good, idx, -1))  # nearest good beam at or before i (-1: none)
+        right = np.minimum.accumulate(np.where(good, idx, n)[::-1])[::-1]  # at or after i (n: none)
+        lv = np.where(left >= 0, r[np.clip(left, 0, n - 1)], np.inf)
+        rv = np.where(right < n, r[np.clip(right, 0, n - 1)], np.inf)
+        fill = np.minimum(fill, np.minimum(lv, rv))
+    r[bad] = fill[bad]
     return r
 
 

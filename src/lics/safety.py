@@ -30,8 +30,18 @@ Decision, in order (:meth:`SafetyCheck.check`):
       ``backup_clearance`` and backing up is free for Δt (the scan's blind rear sector is not checked);
    c. otherwise **stop**.
 
+Scans (:func:`scan_returns`, :meth:`SafetyCheck.check_returns`): a beam tells one of three things
+(:func:`lics.geometry.classify_ranges`): a return (an obstacle point), no return (``inf`` or beyond
+``range_max``: free), or no data (NaN, zero, negative, below ``range_min``). A beam without data is never free:
+its ray, sampled every ``INVALID_RAY_STEP`` from ``range_min`` out to the distance the command can reach within
+the horizon, counts as obstacle points (the conservative stance of nav2's collision monitor), so only invalid beams
+inside the region the command sweeps block it. A sensor that suddenly sees (almost) nothing — fewer valid returns
+than ``min_valid_fraction`` of its beams, right after a scan with many: every beam ``inf`` (blind), zero (covered)
+or NaN — is implausible for a robot among obstacles (:class:`BlindScanMonitor`): the command is stopped until the
+returns come back.
+
 The C++ header ``include/lics/safety_check.hpp`` implements the same functions; both are tested against the
-shared vectors in ``test/safety_vectors.json``.
+shared vectors in ``test/safety_vectors.json`` (point cases and scan cases).
 """
 
 from __future__ import annotations
@@ -44,21 +54,29 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from lics.types import Action, Scan, ScanSpec
+from lics.geometry import classify_ranges
+from lics.types import Action, Pose2D, Scan, ScanSpec
 
 __all__ = [
+    "BlindScanMonitor",
+    "INVALID_RAY_STEP",
     "SafetyCheck",
     "SafetyConfig",
     "SafetyDecision",
     "SafetyError",
+    "ScanReturns",
     "Verdict",
     "collision_times",
+    "invalid_ray_points",
     "roi_mask",
+    "scan_returns",
     "time_to_collision",
 ]
 
 # |ω| below this is linear motion (the centre of rotation is farther than v / 1e-6 m away).
 LINEAR_W_EPS = 1e-6  # rad/s
+# Spacing of the obstacle points put along the ray of a beam without data, m (kInvalidRayStep in C++).
+INVALID_RAY_STEP = 0.05
 _TWO_PI = 2.0 * math.pi
 
 
@@ -98,6 +116,7 @@ class SafetyConfig:
     steer_range: float = 1.0  # a blocked arc may be replaced by a free one this far in ω at the same v (0: off), rad/s
     steer_step: float = 0.1  # ω spacing of the candidate arcs, rad/s
     max_range: float = 5.0  # returns farther than this are ignored (unreachable within the horizon), m
+    min_valid_fraction: float = 0.02  # a scan with fewer valid returns than this fraction of its beams stops (0: off)
 
     def check(self) -> SafetyConfig:
         """Raises :class:`SafetyError` naming the first inconsistent value; returns ``self``."""
@@ -110,6 +129,9 @@ class SafetyConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise SafetyError("safety %s=%r must be a finite number >= 0" % (name, value))
+        if not (math.isfinite(self.min_valid_fraction) and 0.0 <= self.min_valid_fraction <= 1.0):
+            raise SafetyError("safety min_valid_fraction=%r must be in [0, 1] (0 disables the blind-scan stop)"
+                              % (self.min_valid_fraction,))
         if self.steer_range > 0.0 and self.steer_step <= 0.0:
             raise SafetyError("safety steer_step=%r must be > 0 when steer_range > 0" % (self.steer_step,))
         if self.stop_ttc > self.horizon:
@@ -274,6 +296,112 @@ def time_to_collision(points: np.ndarray, v: float, w: float, config: SafetyConf
     return float(t.min()) if t.size else math.inf
 
 
+@dataclass(frozen=True)
+class ScanReturns:
+    """What one scan tells the safety check, in base_link.
+
+    Attributes:
+        points: ``(n, 2)`` valid returns within ``max_range``, m.
+        origin: the laser's position ``(2,)``, m.
+        invalid_dirs: ``(k, 2)`` unit directions of the beams without data.
+        invalid_start: where their rays start (the scan's ``range_min``), m.
+        beams: the scan's beam count.
+        valid: how many beams returned (at any distance up to ``range_max``).
+    """
+
+    points: np.ndarray
+    origin: np.ndarray
+    invalid_dirs: np.ndarray
+    invalid_start: float
+    beams: int
+    valid: int
+
+    @property
+    def invalid(self) -> int:
+        return int(self.invalid_dirs.shape[0])
+
+
+def scan_returns(
+    ranges: np.ndarray,
+    angle_min: float,
+    angle_increment: float,
+    range_min: float,
+    range_max: float,
+    mount: Pose2D,
+    max_range: float,
+) -> ScanReturns:
+    """Splits a scan (laser frame, mounted at ``mount`` in base_link) into returns and beams without data.
+
+    Args:
+        ranges: ``(H,)`` m, beam ``i`` at ``angle_min + i · angle_increment`` (any sign of the increment).
+        angle_min, angle_increment: rad.
+        range_min, range_max: the driver's limits, m.
+        mount: the laser frame in base_link.
+        max_range: returns farther than this from the laser are dropped, m.
+    """
+    r = np.asarray(ranges, dtype=np.float64).reshape(-1)
+    n = r.shape[0]
+    cls = classify_ranges(r, range_min, range_max)
+    ang = angle_min + angle_increment * np.arange(n, dtype=np.float64) + mount.yaw
+    c, s = np.cos(ang), np.sin(ang)
+    near = cls.valid & (r <= max_range)
+    rv = r[near]
+    pts = np.stack([mount.x + rv * c[near], mount.y + rv * s[near]], axis=1)
+    dirs = np.stack([c[cls.invalid], s[cls.invalid]], axis=1)
+    return ScanReturns(pts, np.array([mount.x, mount.y]), dirs, max(0.0, float(range_min)), n,
+                       int(np.count_nonzero(cls.valid)))
+
+
+def invalid_ray_points(returns: ScanReturns, reach: float, config: SafetyConfig) -> np.ndarray:
+    """Obstacle points ``(m, 2)`` along the rays of the beams without data, out to ``reach`` from base_link.
+
+    Samples lie every :data:`INVALID_RAY_STEP` from ``invalid_start``; those inside the inflated footprint are
+    left out (an obstacle there would already be a collision), so a ray only blocks the motions whose swept
+    region it crosses.
+    """
+    if returns.invalid == 0:
+        return np.zeros((0, 2))
+    ox, oy = float(returns.origin[0]), float(returns.origin[1])
+    far = min(reach, config.max_range) + math.hypot(ox, oy)
+    k = max(1, int(math.floor((far - returns.invalid_start) / INVALID_RAY_STEP + 1e-9)) + 1)
+    d = returns.invalid_start + INVALID_RAY_STEP * np.arange(k, dtype=np.float64)
+    px = (ox + d[:, None] * returns.invalid_dirs[None, :, 0]).reshape(-1)
+    py = (oy + d[:, None] * returns.invalid_dirs[None, :, 1]).reshape(-1)
+    keep = (np.hypot(px, py) <= min(reach, config.max_range)) & (
+        (np.abs(px) > config.half_length) | (np.abs(py) > config.half_width))
+    return np.stack([px[keep], py[keep]], axis=1)
+
+
+class BlindScanMonitor:
+    """Tells a blind sensor from open space by how the number of valid returns changes from scan to scan.
+
+    A scan with fewer valid returns than ``min_valid_fraction`` of its beams is *few*. Few returns are normal
+    when the robot leaves the obstacles behind (in BARN the last metre before the goal sees nothing at all, the
+    count falling over a second or so), but not when they appear at once: a sensor that suddenly reports every
+    beam ``inf``, zero or NaN. So a few-returns scan is judged blind when it is the first scan seen, or when its
+    count fell below ``SUDDEN_DROP_RATIO`` × the previous scan's minus ``SUDDEN_DROP_SLACK``; blind stays set
+    (whatever the counts do) until a scan has enough returns again. ``lics::BlindScanMonitor`` is the C++ twin.
+    """
+
+    SUDDEN_DROP_RATIO = 0.5
+    SUDDEN_DROP_SLACK = 5  # beams
+
+    def __init__(self, min_valid_fraction: float, previous: int = -1, blind: bool = False) -> None:
+        self.min_valid_fraction = float(min_valid_fraction)
+        self.previous = int(previous)  # valid returns of the previous scan (-1: none seen yet)
+        self.blind = bool(blind)
+
+    def update(self, valid: int, beams: int) -> bool:
+        """Takes one scan's counts; returns whether the sensor is judged blind now."""
+        few = beams > 0 and valid < self.min_valid_fraction * beams
+        if not few:
+            self.blind = False
+        elif self.previous < 0 or valid < self.SUDDEN_DROP_RATIO * self.previous - self.SUDDEN_DROP_SLACK:
+            self.blind = True
+        self.previous = int(valid)
+        return self.blind
+
+
 class SafetyCheck:
     """The safety layer as the simulator and the benchmark use it (the nodelet runs the C++ twin).
 
@@ -283,6 +411,11 @@ class SafetyCheck:
 
     def __init__(self, config: SafetyConfig = SafetyConfig()) -> None:
         self.config = config.check()
+        self.monitor = BlindScanMonitor(self.config.min_valid_fraction)
+
+    def reset(self) -> None:
+        """Forgets the scan history (a new trial)."""
+        self.monitor = BlindScanMonitor(self.config.min_valid_fraction)
 
     def check(self, points_base: np.ndarray, v: float, w: float) -> SafetyDecision:
         """Vets the command ``(v, w)`` against scan points ``(n, 2)`` in base_link (see the module docstring)."""
@@ -329,13 +462,41 @@ class SafetyCheck:
                     return cand
         return None
 
+    def reach(self, v: float) -> float:
+        """How far from base_link anything can matter to a command at speed ``v`` (its steered and recovery
+        variants included) within the horizon, m."""
+        cfg = self.config
+        return max(abs(v), cfg.backup_speed) * cfg.horizon + math.hypot(cfg.half_length, cfg.half_width)
+
+    def check_returns(self, returns: ScanReturns, v: float, w: float, blind: bool = False) -> SafetyDecision:
+        """Vets ``(v, w)`` against a scan split by :func:`scan_returns`: beams without data count as obstacles
+        along their rays; ``blind`` (from a :class:`BlindScanMonitor`) stops (see the module docstring)."""
+        cfg = self.config
+        if blind:
+            return SafetyDecision(
+                0.0, 0.0, Verdict.STOP, 0.0,
+                "implausible scan: %d of %d beams return (fewer than min_valid_fraction %.3f, %d without data): "
+                "sensor blind or covered" % (returns.valid, returns.beams, cfg.min_valid_fraction, returns.invalid))
+        if not (math.isfinite(v) and math.isfinite(w)):
+            return self.check(returns.points, v, w)
+        extra = invalid_ray_points(returns, self.reach(v), cfg)
+        if extra.shape[0] == 0:
+            return self.check(returns.points, v, w)
+        d = self.check(np.concatenate([returns.points, extra], axis=0), v, w)
+        if d.verdict != Verdict.PASS:
+            d = SafetyDecision(d.v, d.w, d.verdict, d.ttc,
+                               d.reason + " (%d beams without data count as obstacles)" % returns.invalid)
+        return d
+
     def filter(self, scan: Scan, cmd: Action) -> Action:
-        """The vetted command for ``cmd`` given ``scan`` (invalid beams are free space)."""
-        return self.check(_scan_points(scan, self.config.max_range), cmd.v, cmd.w).action
+        """The vetted command for ``cmd`` given ``scan`` (beams without data block, a blind scan stops)."""
+        return self.decide(scan, cmd)[0]
 
     def decide(self, scan: Scan, cmd: Action) -> Tuple[Action, SafetyDecision]:
         """Like :meth:`filter`, also returning the full decision."""
-        d = self.check(_scan_points(scan, self.config.max_range), cmd.v, cmd.w)
+        returns = _scan_returns(scan, self.config.max_range)
+        blind = self.monitor.update(returns.valid, returns.beams)
+        d = self.check_returns(returns, cmd.v, cmd.w, blind)
         return d.action, d
 
 
@@ -346,14 +507,19 @@ def _beam_table(spec: ScanSpec) -> np.ndarray:
     return np.stack([np.cos(ang), np.sin(ang)])
 
 
-def _scan_points(scan: Scan, max_range: float) -> np.ndarray:
-    """Valid returns within ``max_range`` of the laser as base_link points ``(n, 2)`` (= ``Scan.points_base``)."""
+def _scan_returns(scan: Scan, max_range: float) -> ScanReturns:
+    """:func:`scan_returns` of a :class:`Scan` (beam directions cached per geometry: the simulator's hot path)."""
     spec = scan.spec
-    r = np.asarray(scan.ranges, dtype=np.float64)
+    r = np.asarray(scan.ranges, dtype=np.float64).reshape(-1)
     table = _beam_table(spec)
     if r.shape[0] != table.shape[1]:
-        return scan.points_base(max_range)
-    ok = np.isfinite(r) & (r >= spec.range_min) & (r <= min(max_range, spec.range_max))
+        return scan_returns(r, spec.angle_min, spec.angle_increment, spec.range_min, spec.range_max, spec.mount,
+                            max_range)
+    cls = classify_ranges(r, spec.range_min, spec.range_max)
+    ok = cls.valid & (r <= max_range)
     ro = r[ok]
-    return np.stack([spec.mount.x + ro * table[0, ok], spec.mount.y + ro * table[1, ok]], axis=1)
+    pts = np.stack([spec.mount.x + ro * table[0, ok], spec.mount.y + ro * table[1, ok]], axis=1)
+    dirs = table[:, cls.invalid].T
+    return ScanReturns(pts, np.array([spec.mount.x, spec.mount.y]), dirs, max(0.0, spec.range_min), r.shape[0],
+                       int(np.count_nonzero(cls.valid)))
 
