@@ -43,6 +43,7 @@ class RecordingPolicy:
 
 
 def _ready(policy=None, **cfg) -> LicsController:
+    cfg.setdefault("use_safety", False)  # the safety heartbeat has its own tests
     ctl = LicsController(NodeConfig(policy="goal", **cfg).check(), policy or RecordingPolicy())
     ctl.set_scan(Scan(np.full(720, 3.0), BARN_SCAN, 1.0), now=1.0)
     ctl.set_odometry(Pose2D(0.0, 0.0, math.pi / 2), Action(0.2, 0.0), now=1.0)
@@ -90,19 +91,157 @@ def test_plan_timeout_zero_never_goes_stale():
     assert ctl.step(1.05).problem == ""
 
 
-def test_nan_and_out_of_range_beams_are_no_return_but_a_nan_scan_stops():
+def test_no_return_is_free_but_beams_without_data_never_are():
     ctl = _ready()
     r = np.full(720, 3.0)
-    r[:100] = np.nan
+    r[:100] = np.nan  # the right rear, outside the front sector
     r[100:110] = 0.0  # below range_min
-    r[110:120] = 12.0  # beyond laser_clip
+    r[110:120] = 12.0  # beyond laser_clip: free
+    r[120:130] = np.inf  # no return: free
+    r[130:135] = -1.0
     ctl.set_scan(Scan(r, BARN_SCAN, 1.0), 1.0)
     assert ctl.step(1.05).problem == ""
     seen = ctl.scan.ranges
-    assert np.isinf(seen[:120]).all() and np.allclose(seen[120:], 3.0)
-    ctl.set_scan(Scan(np.full(720, np.nan), BARN_SCAN, 1.0), 1.0)
+    assert np.isinf(seen[110:130]).all() and np.allclose(seen[135:], 3.0)
+    assert np.all(seen[:110] <= 1.0) and np.all(seen[130:135] <= 1.0), "no data reads as an obstacle"
+    assert "without data" in ctl.notes["no_data"]
+
+
+@pytest.mark.parametrize("fill, problem", [(np.nan, "scan_blind"), (0.0, "scan_blind"), (-1.0, "scan_blind"),
+                                           (np.inf, "scan_blind")])
+def test_a_sensor_that_suddenly_sees_nothing_stops(fill, problem):
+    ctl = _ready()
+    ctl.set_scan(Scan(np.full(720, fill), BARN_SCAN, 1.05), 1.05)
+    out = ctl.step(1.1)
+    assert out.action == STOP and out.problem == problem and "blind or covered" in out.message
+    ctl.set_scan(Scan(np.full(720, 3.0), BARN_SCAN, 1.1), 1.1)
+    assert ctl.step(1.15).problem == "", "recovers on a good scan"
+
+
+def test_no_data_in_the_front_sector_stops_and_names_it():
+    ctl = _ready()
+    r = np.full(720, 3.0)
+    r[198:522] = np.nan  # 45 % of the beams, all straight ahead
+    ctl.set_scan(Scan(r, BARN_SCAN, 1.05), 1.05)
+    out = ctl.step(1.1)
+    assert out.action == STOP and out.problem == "scan_no_data" and "front sector" in out.message
+    r = np.full(720, 3.0)
+    r[:200] = np.nan  # as many, but behind the front sector (the right rear)
+    ctl.set_scan(Scan(r, BARN_SCAN, 1.1), 1.1)
+    assert ctl.step(1.15).problem == ""
+
+
+def test_too_few_beams_are_refused_naming_the_minimum():
+    ctl = _ready()
+    ctl.set_scan(Scan(np.full(10, 3.0), ScanSpec(beams=10), 1.05), 1.05)
+    out = ctl.step(1.1)
+    assert out.action == STOP and out.problem == "scan_beams" and "10 beams" in out.message and "720" in out.message
+
+
+def test_a_scan_described_right_to_left_gives_the_same_command():
+    seen = []
+    for reverse in (False, True):
+        policy = RecordingPolicy()
+        ctl = _ready(policy)
+        r = np.full(720, 4.0)
+        r[400:410] = 0.9  # a post a little to the left
+        spec = BARN_SCAN
+        if reverse:
+            r = r[::-1].copy()
+            spec = ScanSpec(720, BARN_SCAN.angle_max, BARN_SCAN.angle_min, 0.1, 30.0, BARN_SCAN.mount)
+        ctl.set_scan(Scan(r, spec, 1.05), 1.05)
+        assert ctl.step(1.1).problem == ""
+        seen.append(policy.seen[-1].scan)
+    assert np.array_equal(seen[0].ranges, seen[1].ranges) and seen[0].spec == seen[1].spec == BARN_SCAN
+
+
+@pytest.mark.parametrize("stamp, word", [(1.05 - 0.9, "past"), (1.05 + 5.0, "future")])
+def test_stale_and_future_stamps_are_dropped(stamp, word):
+    ctl = _ready()
+    ctl.set_scan(Scan(np.full(720, 3.0), BARN_SCAN, stamp), 1.05)
+    out = ctl.step(1.1)
+    assert out.action == STOP and out.problem == "scan_stamp" and word in out.message
+    ctl.set_odometry(Pose2D(0.0, 0.0, math.pi / 2), STOP, 1.1, stamp=stamp)
+    ctl.set_scan(Scan(np.full(720, 3.0), BARN_SCAN, 1.1), 1.1)
+    out = ctl.step(1.12)
+    assert out.problem == "odom_stamp" and word in out.message
+
+
+def test_odometry_jump_stops_drops_the_plan_and_resumes_on_consistent_odometry():
+    policy = RecordingPolicy()
+    ctl = _ready(policy, max_v=1.4)
+    ctl.set_odometry(Pose2D(0.0, 0.02, math.pi / 2), DRIVE, 1.02, stamp=1.02)
+    assert ctl.step(1.03).problem == ""
+    resets = policy.resets
+    ctl.set_odometry(Pose2D(0.0, 5.02, math.pi / 2), DRIVE, 1.04, stamp=1.04)  # 5 m in 20 ms
+    out = ctl.step(1.045)
+    assert out.action == STOP and out.problem == "odom_jump" and "jumped 5.00 m" in out.message
+    assert policy.resets == resets + 1 and ctl.plan is None
+    for k in range(1, 40):  # consistent odometry from the new pose; a new plan arrives
+        t = 1.04 + 0.02 * k
+        ctl.set_odometry(Pose2D(0.0, 5.02 + 0.02 * k, math.pi / 2), DRIVE, t, stamp=t)
+        ctl.set_scan(Scan(np.full(720, 3.0), BARN_SCAN, t), t)
+        if k == 5:
+            ctl.set_plan(Path(np.array([[0.0, 5.0], [0.0, 15.0]])), t)
+        if t < 1.04 + 0.5:
+            assert ctl.step(t).action == STOP
+    assert ctl.step(t).problem == "" and ctl.step(t).action == DRIVE
+
+
+def test_nan_odometry_stops_at_once():
+    ctl = _ready()
+    ctl.set_odometry_invalid(1.02, "odometry has non-finite values")
+    out = ctl.step(1.03)
+    assert out.action == STOP and out.problem == "odom_invalid"
+    ctl.set_odometry(Pose2D(0.0, 0.0, math.pi / 2), STOP, 1.04, stamp=1.04)
+    assert ctl.step(1.05).problem == ""
+
+
+def test_clock_jumping_back_drops_inputs_and_recovers():
+    ctl = _ready()
+    assert ctl.step(1.05).problem == ""
+    out = ctl.step(0.05)  # simulated time reset by 1 s
+    assert out.action == STOP and out.problem == "clock_jump" and "backwards by 1.00 s" in out.message
+    assert ctl.step(0.1).problem == "clock_jump", "no negative ages: the old inputs are gone"
+    ctl.set_scan(Scan(np.full(720, 3.0), BARN_SCAN, 0.1), 0.1)
+    ctl.set_odometry(Pose2D(0.0, 0.0, math.pi / 2), STOP, 0.1, stamp=0.1)
+    assert ctl.step(0.12).problem == ""
+
+
+def test_stops_at_the_goal_until_a_new_one():
+    policy = RecordingPolicy()
+    ctl = _ready(policy)
+    ctl.set_goal(np.array([0.0, 10.0]))
+    ctl.jumps.reset()  # the pose below is a new start, not a jump
+    ctl.set_odometry(Pose2D(0.0, 9.6, math.pi / 2), DRIVE, 1.05)
+    out = ctl.step(1.06)
+    assert out.action == STOP and out.problem == "" and "reached" in ctl.notes["goal"]
+    ctl.set_odometry(Pose2D(0.0, 9.45, math.pi / 2), DRIVE, 1.2)  # drifted out of the tolerance: still done
+    assert ctl.step(1.21).action == STOP
+    ctl.set_goal(np.array([0.0, 20.0]))
+    assert ctl.step(1.22).action == DRIVE
+
+
+def test_safety_heartbeat_gates_raw_commands():
+    ctl = _ready(use_safety=True, safety_timeout=0.1)
     out = ctl.step(1.05)
-    assert out.action == STOP and out.problem == "scan_invalid" and "NaN" in out.message
+    assert out.problem == "safety_waiting" and not out.raw and out.action == STOP
+    ctl.set_safety_heartbeat(1.05)
+    out = ctl.step(1.1)
+    assert out.problem == "" and out.raw and out.action == DRIVE
+    out = ctl.step(1.3)
+    assert out.problem == "safety_gone" and not out.raw and "no heartbeat" in out.message
+    ctl.set_safety_heartbeat(1.3)
+    assert ctl.step(1.32).raw
+
+
+def test_a_policy_fault_is_an_error_state():
+    policy = RecordingPolicy()
+    ctl = _ready(policy)
+    assert ctl.step(1.05).problem == ""
+    policy.fault = "network output is NaN"
+    out = ctl.step(1.1)
+    assert out.action == STOP and out.problem == "policy_fault" and "NaN" in out.message
 
 
 def test_wrong_beam_count_is_resampled_to_the_configured_beams():

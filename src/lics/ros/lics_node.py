@@ -23,8 +23,10 @@ from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
-from lics.geometry import LocalGoal, local_goal, resample_ranges
+from lics.geometry import LocalGoal, classify_ranges, fill_invalid, local_goal, resample_ranges
+from lics.input_checks import OdometryJumpDetector, stamp_problem
 from lics.policies import Policy, make_policy
+from lics.safety import BlindScanMonitor
 from lics.types import BARN_SCAN, STOP, Action, Observation, Path, Pose2D, Scan, ScanSpec
 
 __all__ = [
@@ -36,6 +38,9 @@ __all__ = [
     "build_policy",
     "main",
 ]
+
+# Problems logged once as an error (until they clear) instead of a throttled warning.
+ERROR_PROBLEMS = ("safety_gone", "policy_fault")
 
 # Policies whose ``lookahead`` option is the paper's local-goal distance L (FSMT's own ``lookahead`` is a
 # different, shorter distance along the plan, so it is not overridden by the node's L).
@@ -59,8 +64,26 @@ class NodeConfig:
         lookahead: local-goal distance L, m (2 m in simulation, 1 m on the real Jackal); given to ``lics`` and
             ``goal`` policies and used for ``/lics/local_goal``.
         laser_clip: returns beyond this are treated as no return, m (the model was trained with 5 m; 0 = off).
-        beams: scans with another beam count are resampled (min-pooling) to this many beams (0 = keep).
-        max_nan_fraction: a scan with more NaN beams than this fraction is rejected (stop), else NaN = no return.
+        beams: scans with more beams are min-pooled to this many (0 = keep); scans with fewer are refused (stop):
+            up-sampling would invent returns the sensor never measured.
+        max_nan_fraction: a scan with more beams without data (NaN, zero, negative, below ``range_min``) than this
+            fraction of the beams in the front sector (``sector_half_angle``) is refused (stop); fewer are filled
+            as obstacles (``unknown_range``), never as free space.
+        sector_half_angle: half-width of that sector about straight ahead, rad.
+        unknown_range: a beam without data reads as the nearer of its neighbours, at most this far, m.
+        min_valid_fraction: a scan with fewer valid returns than this fraction of its beams, right after one with
+            many (:class:`lics.safety.BlindScanMonitor`), is a blind or covered sensor (stop; 0 = off).
+        stamp_tolerance: scans and odometry stamped more than this ahead of the clock are dropped, s (older than
+            ``scan_timeout`` / ``odom_timeout`` likewise).
+        odom_jump_speed, odom_jump_turn_rate: a pose step faster than this is an odometry jump (stop until
+            ``jump_hold`` of consistent odometry; the plan and the policy's memory are dropped), m/s and rad/s
+            (0: 1.5 x ``max_v`` + 0.5 m/s and 1.5 x ``max_w`` + 1 rad/s).
+        jump_hold: consistent odometry needed after a jump before driving on, s.
+        goal_tolerance: within this distance of the navigation goal the robot stops and reports it reached,
+            until a new goal arrives, m (0 = never stop).
+        safety_timeout: with ``use_safety``, no heartbeat from the safety check for this long means it is gone:
+            raw commands stop, zero goes straight to ``/cmd_vel``, s (0 = do not watch).
+        safety_heartbeat_topic: the safety check's heartbeat (std_msgs/Header).
         rate: control rate, Hz.
         trigger: ``scan`` (step on scan arrival, lowest latency) or ``timer``.
         use_safety: publish on ``/lics/cmd_vel_raw`` for the safety nodelet (else straight on ``/cmd_vel``).
@@ -85,6 +108,16 @@ class NodeConfig:
     laser_clip: float = 5.0
     beams: int = 720
     max_nan_fraction: float = 0.5
+    sector_half_angle: float = 1.5708
+    unknown_range: float = 1.0
+    min_valid_fraction: float = 0.02
+    stamp_tolerance: float = 0.1
+    odom_jump_speed: float = 0.0
+    odom_jump_turn_rate: float = 0.0
+    jump_hold: float = 0.5
+    goal_tolerance: float = 0.5
+    safety_timeout: float = 0.1
+    safety_heartbeat_topic: str = "/safety_check/heartbeat"
     rate: float = 20.0
     trigger: str = "scan"
     use_safety: bool = True
@@ -108,12 +141,20 @@ class NodeConfig:
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0):
                 raise LicsNodeError("lics_node ~%s=%r must be a positive finite number" % (name, val))
-        for name in ("laser_clip", "plan_timeout"):
+        for name in ("sector_half_angle", "unknown_range"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0):
+                raise LicsNodeError("lics_node ~%s=%r must be a positive finite number" % (name, val))
+        for name in ("laser_clip", "plan_timeout", "stamp_tolerance", "odom_jump_speed", "odom_jump_turn_rate",
+                     "jump_hold", "goal_tolerance", "safety_timeout"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0):
                 raise LicsNodeError("lics_node ~%s=%r must be >= 0 (0 disables it)" % (name, val))
         if self.beams < 0 or self.beams == 1:
             raise LicsNodeError("lics_node ~beams=%r must be 0 (keep the input's) or >= 2" % (self.beams,))
+        if not 0.0 <= self.min_valid_fraction <= 1.0:
+            raise LicsNodeError("lics_node ~min_valid_fraction=%r must be in [0, 1] (0: off)"
+                                % (self.min_valid_fraction,))
         if not 0.0 <= self.max_nan_fraction <= 1.0:
             raise LicsNodeError("lics_node ~max_nan_fraction=%r must be in [0, 1]" % (self.max_nan_fraction,))
         if self.trigger not in ("scan", "timer"):
@@ -136,6 +177,16 @@ class NodeConfig:
     @property
     def period(self) -> float:
         return 1.0 / self.rate
+
+    @property
+    def watches_safety(self) -> bool:
+        """Whether the node waits for the safety check's heartbeat before publishing raw commands."""
+        return self.use_safety and not self.cmd_topic and self.safety_timeout > 0
+
+    @property
+    def min_beams(self) -> int:
+        """The fewest beams a scan may have: the model's input (``beams``), or 2 when scans are kept as they are."""
+        return self.beams if self.beams else 2
 
 
 def build_policy(cfg: NodeConfig) -> Policy:
@@ -173,6 +224,8 @@ class StepOutput:
         local_goal: the local goal in base_link (None when there is no pose / plan).
         pose: base_link in odom used for the step (None without odometry).
         scan_stamp: the stamp of the scan the step used, s.
+        raw: False when the command must not go to the safety check's input (it is gone): the node publishes
+            zero on ``/cmd_vel`` instead.
     """
 
     action: Action
@@ -181,6 +234,7 @@ class StepOutput:
     local_goal: Optional[LocalGoal] = None
     pose: Optional[Pose2D] = None
     scan_stamp: float = 0.0
+    raw: bool = True
 
 
 def _canonical_spec(spec: ScanSpec) -> ScanSpec:
@@ -214,41 +268,82 @@ class LicsController:
         self.pose: Optional[Pose2D] = None
         self.velocity = STOP
         self.odom_time = -math.inf
+        self.odom_problem: Tuple[str, str] = ("", "")
         self.plan: Optional[Path] = None
         self.plan_time = -math.inf
         self.plan_problem: Tuple[str, str] = ("", "")
         self.goal: Optional[np.ndarray] = None
+        self.goal_reached = False
         self.notes: Dict[str, str] = {}  # one-off informational messages (e.g. resampling), kind -> text
         self.steps = 0
+        self.last_now = -math.inf
+        self.heartbeat_time = -math.inf
+        self.jump_time = -math.inf  # when odometry last jumped (-inf: never)
+        self.blind = BlindScanMonitor(config.min_valid_fraction)
+        max_speed = config.odom_jump_speed or 1.5 * config.max_v + 0.5
+        max_turn = config.odom_jump_turn_rate or 1.5 * config.max_w + 1.0
+        self.jumps = OdometryJumpDetector(max_speed, max_turn)
 
     # -- inputs --------------------------------------------------------------------------------------------
     def set_scan(self, scan: Optional[Scan], now: float, problem: str = "", message: str = "") -> None:
-        """Stores a scan (already in base_link geometry) after cleaning; ``problem`` marks it unusable."""
+        """Stores a scan (already in base_link geometry) after checking and cleaning; ``problem`` marks it
+        unusable. A refused scan replaces the previous one: the robot stops at the next step."""
         self.scan_time = now
         if scan is None or problem:
             self.scan = None
             self.scan_problem = (problem or "scan_invalid", message or "scan unusable")
+            return
+        late = stamp_problem("scan", scan.stamp, now, self.config.scan_timeout, self.config.stamp_tolerance)
+        if late:
+            self.scan = None
+            self.scan_problem = ("scan_stamp", late)
             return
         try:
             self.scan = self._prepare(scan)
             self.scan_problem = ("", "")
         except ValueError as exc:
             self.scan = None
-            self.scan_problem = ("scan_invalid", str(exc))
+            self.scan_problem = (getattr(exc, "kind", "scan_invalid"), str(exc))
 
     def _prepare(self, scan: Scan) -> Scan:
         cfg = self.config
         spec = scan.spec
         r = np.array(scan.ranges, dtype=np.float64).reshape(-1)
         n = r.shape[0]
-        nan = int(np.count_nonzero(np.isnan(r)))
-        if n and nan > cfg.max_nan_fraction * n:
-            raise ValueError("scan has %d of %d beams NaN (more than %.0f%%)" % (nan, n, 100 * cfg.max_nan_fraction))
-        # No return (inf), NaN and readings outside the driver's limits are all "nothing seen here".
-        bad = ~np.isfinite(r) | (r < spec.range_min) | (r > spec.range_max)
+        if spec.angle_max < spec.angle_min:  # described right to left: the canonical order is left to right
+            r = r[::-1].copy()
+            spec = ScanSpec(n, spec.angle_max, spec.angle_min, spec.range_min, spec.range_max, spec.mount)
+        if n < cfg.min_beams:
+            raise _ScanError("scan_beams", "scan has %d beams; at least %d are needed (the model's input: fewer "
+                             "cannot be resampled without inventing returns)" % (n, cfg.min_beams))
+        cls = classify_ranges(r, spec.range_min, spec.range_max)
+        blind = self.blind.update(int(np.count_nonzero(cls.valid)), n)
+        if blind:
+            raise _ScanError("scan_blind", "implausible scan: %d of %d beams return (%d without data, the rest no "
+                             "return; fewer than min_valid_fraction %.3f right after a scan with many): sensor blind "
+                             "or covered" % (np.count_nonzero(cls.valid), n, np.count_nonzero(cls.invalid),
+                                             cfg.min_valid_fraction))
+        if cls.invalid.any():
+            ang = spec.angles() + spec.mount.yaw
+            sector = np.abs(ang) <= cfg.sector_half_angle
+            bad = int(np.count_nonzero(cls.invalid & sector))
+            total = int(np.count_nonzero(sector))
+            if total and bad > cfg.max_nan_fraction * total:
+                raise _ScanError("scan_no_data", "%d of %d beams in the front sector (+-%.0f deg) have no data (NaN, "
+                                 "zero, negative or below range_min; more than max_nan_fraction %.0f%%)"
+                                 % (bad, total, math.degrees(cfg.sector_half_angle), 100 * cfg.max_nan_fraction))
+        # No return (inf, beyond range_max) is free; beyond the clip distance likewise.
+        free = cls.no_return.copy()
         if cfg.laser_clip > 0:
-            bad |= r > cfg.laser_clip
-        r[bad] = np.inf
+            free |= cls.valid & (r > cfg.laser_clip)
+        r[free] = np.inf
+        if cls.invalid.any():  # no data is never free: an obstacle as near as its neighbours, or unknown_range
+            unknown = min(cfg.unknown_range, cfg.laser_clip) if cfg.laser_clip > 0 else cfg.unknown_range
+            r = fill_invalid(np.where(np.isinf(r), unknown * 1e3, r), cls.invalid, unknown)
+            r[free] = np.inf
+            if "no_data" not in self.notes:
+                self.notes["no_data"] = ("%d beams without data (NaN, zero, negative or below range_min) read as "
+                                         "obstacles at <= %.2f m" % (np.count_nonzero(cls.invalid), unknown))
         if cfg.beams and n != cfg.beams:
             if "resample" not in self.notes:
                 self.notes["resample"] = "resampling %d-beam scans to %d beams (min-pooling)" % (n, cfg.beams)
@@ -256,13 +351,40 @@ class LicsController:
             spec = ScanSpec(cfg.beams, spec.angle_min, spec.angle_max, spec.range_min, spec.range_max, spec.mount)
         return Scan(r, _canonical_spec(spec), scan.stamp)
 
-    def set_odometry(self, pose: Pose2D, velocity: Action, now: float) -> None:
+    def set_odometry(self, pose: Pose2D, velocity: Action, now: float, stamp: float = 0.0) -> None:
+        """Stores the robot's pose after checking its stamp and that it did not jump."""
+        late = stamp_problem("odometry", stamp, now, self.config.odom_timeout, self.config.stamp_tolerance)
+        if late:
+            self.pose = None
+            self.odom_time = now
+            self.odom_problem = ("odom_stamp", late)
+            return
+        jump = self.jumps.update(pose, stamp if stamp > 0 else now)
         self.pose = pose
         self.velocity = velocity
         self.odom_time = now
+        if jump:
+            self.jump_time = now
+            self.odom_problem = ("odom_jump", jump + "; the plan and the policy's memory are dropped")
+            self.plan = None
+            self.plan_problem = ("plan_after_jump", "waiting for a global plan made after the odometry jump")
+            self._reset_policy()
+            return
+        if self.odom_problem[0] == "odom_jump" and now - self.jump_time < self.config.jump_hold:
+            return  # stay stopped until the odometry has been consistent for jump_hold
+        self.odom_problem = ("", "")
+
+    def set_odometry_invalid(self, now: float, message: str) -> None:
+        """A non-finite (or otherwise unusable) odometry message: the pose is unknown from now on."""
+        self.pose = None
+        self.odom_time = now
+        self.odom_problem = ("odom_invalid", message)
+        self.jumps.reset()
 
     def set_plan(self, plan: Optional[Path], now: float, problem: str = "", message: str = "") -> None:
         """Stores the plan, already in ``odom_frame``; ``problem`` marks it unusable (e.g. unknown frame)."""
+        if self.plan_problem[0] == "plan_after_jump" and now <= self.jump_time:
+            return  # a plan made before the odometry jumped
         self.plan_time = now
         if problem or plan is None:
             self.plan = None
@@ -276,10 +398,31 @@ class LicsController:
     def set_goal(self, goal: np.ndarray) -> None:
         """A new navigation goal (odom): the policy forgets its state."""
         self.goal = np.asarray(goal, dtype=np.float64).reshape(2).copy()
+        self.goal_reached = False
+        self._reset_policy()
+
+    def set_safety_heartbeat(self, now: float) -> None:
+        self.heartbeat_time = now
+
+    def _reset_policy(self) -> None:
         try:
             self.policy.reset()
         except Exception:  # a policy that cannot reset is still used: nothing else to do
             pass
+
+    def clock_jumped(self, now: float) -> str:
+        """ROS time moved backwards (simulated time reset, a bag looped): every input is from another time base
+        and is dropped; returns the message."""
+        back = self.last_now - now
+        self.last_now = now
+        msg = "ROS time moved backwards by %.2f s: inputs dropped, waiting for fresh ones" % back
+        self.scan, self.scan_time, self.scan_problem = None, now, ("clock_jump", msg)
+        self.pose, self.odom_time, self.odom_problem = None, now, ("clock_jump", msg)
+        self.jumps.reset()
+        self.plan_time = now if self.plan is not None else -math.inf
+        self.heartbeat_time = -math.inf if self.heartbeat_time > now else self.heartbeat_time
+        self.jump_time = -math.inf
+        return msg
 
     # -- the step ------------------------------------------------------------------------------------------
     def _stop(self, problem: str, message: str, **kw: Any) -> StepOutput:
@@ -289,6 +432,18 @@ class LicsController:
         """Runs the policy on the latest inputs at time ``now`` (s) and returns the command to publish."""
         cfg = self.config
         self.steps += 1
+        if now < self.last_now:
+            msg = self.clock_jumped(now)
+            return self._stop("clock_jump", msg, raw=not cfg.watches_safety)
+        self.last_now = now
+        if cfg.watches_safety and now - self.heartbeat_time > cfg.safety_timeout:
+            if math.isfinite(self.heartbeat_time):
+                msg = "safety check gone: no heartbeat on %s for %.2f s (> %.2f s): raw commands stopped, zero on " \
+                      "/cmd_vel" % (cfg.safety_heartbeat_topic, now - self.heartbeat_time, cfg.safety_timeout)
+                return StepOutput(STOP, "safety_gone", msg, raw=False)
+            msg = "safety check not running: no heartbeat on %s yet: raw commands held back, zero on /cmd_vel" \
+                  % cfg.safety_heartbeat_topic
+            return StepOutput(STOP, "safety_waiting", msg, raw=False)
         if self.scan_problem[0]:
             return self._stop(self.scan_problem[0], self.scan_problem[1])
         if self.scan is None:
@@ -296,6 +451,8 @@ class LicsController:
         if now - self.scan_time > cfg.scan_timeout:
             age = now - self.scan_time
             return self._stop("scan_stale", "last scan is %.2f s old (> %.2f s)" % (age, cfg.scan_timeout))
+        if self.odom_problem[0]:
+            return self._stop(self.odom_problem[0], self.odom_problem[1], pose=self.pose)
         if self.pose is None:
             return self._stop("no_odom", "no odometry received yet on %s" % cfg.odom_topic)
         if now - self.odom_time > cfg.odom_timeout:
@@ -312,20 +469,40 @@ class LicsController:
             age = now - self.plan_time
             return self._stop("plan_stale", "global plan is %.1f s old (> %.1f s)" % (age, cfg.plan_timeout), pose=pose)
         lg = local_goal(self.plan, pose, cfg.lookahead)
+        stamp = self.scan.stamp
+        if self.goal is not None and cfg.goal_tolerance > 0:
+            dist = math.hypot(pose.x - self.goal[0], pose.y - self.goal[1])
+            if self.goal_reached or dist <= cfg.goal_tolerance:
+                if not self.goal_reached:
+                    self.goal_reached = True
+                    self.notes["goal"] = "goal (%.2f, %.2f) reached: %.2f m away (tolerance %.2f m): stopped" % (
+                        self.goal[0], self.goal[1], dist, cfg.goal_tolerance)
+                return StepOutput(STOP, "", "", lg, pose, stamp)
         obs = Observation(
             scan=self.scan, pose=pose, velocity=self.velocity, plan=self.plan, goal=self.goal, stamp=now
         )
-        stamp = self.scan.stamp
         try:
             action = self.policy.act(obs)
         except Exception as exc:  # the control loop must never die on a policy error
             return self._stop("policy_error", "policy %s raised %s: %s" % (cfg.policy, type(exc).__name__, exc),
+                              local_goal=lg, pose=pose, scan_stamp=stamp)
+        fault = getattr(self.policy, "fault", None)
+        if fault:
+            return self._stop("policy_fault", "policy %s is in an error state: %s" % (cfg.policy, fault),
                               local_goal=lg, pose=pose, scan_stamp=stamp)
         if not (isinstance(action, Action) and math.isfinite(action.v) and math.isfinite(action.w)):
             return self._stop("policy_output", "policy %s returned %r, not a finite Action" % (cfg.policy, action),
                               local_goal=lg, pose=pose, scan_stamp=stamp)
         clipped = Action(min(max(action.v, -cfg.max_v), cfg.max_v), min(max(action.w, -cfg.max_w), cfg.max_w))
         return StepOutput(clipped, "", "", lg, pose, stamp)
+
+
+class _ScanError(ValueError):
+    """A scan refused by :meth:`LicsController._prepare`; ``kind`` is the problem key."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 class _Trigger:
@@ -356,6 +533,7 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         from nav_msgs.msg import Odometry
         from nav_msgs.msg import Path as PathMsg
         from sensor_msgs.msg import LaserScan
+        from std_msgs.msg import Header
 
         from lics.ros.rosutil import Throttle
 
@@ -372,6 +550,10 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         self.raw_plan: Optional[Path] = None
         self.raw_plan_time = -math.inf
         self.cmd_pub = rospy.Publisher(config.output_topic, Twist, queue_size=1, tcp_nodelay=True)
+        # Only while the safety check is gone: zero straight to the base (never a raw command).
+        self.stop_pub = (rospy.Publisher("/cmd_vel", Twist, queue_size=1, tcp_nodelay=True)
+                         if config.watches_safety else None)
+        self.once: Dict[str, str] = {}  # problems logged once as errors until they clear (kind -> message)
         self.goal_viz_pub = rospy.Publisher("/lics/local_goal", PointStamped, queue_size=1)
         self.path_viz_pub = rospy.Publisher("/lics/predicted_path", PathMsg, queue_size=1)
         self.goal_pub = rospy.Publisher("/move_base_simple/goal", PoseStamped, queue_size=1, latch=True)
@@ -381,7 +563,12 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         rospy.Subscriber("/move_base/goal", MoveBaseActionGoal, self._on_action_goal, queue_size=1)
         rospy.Subscriber(config.scan_topic, LaserScan, self._on_scan, queue_size=1, tcp_nodelay=True,
                          buff_size=1 << 20)
-        self.timer = rospy.Timer(rospy.Duration(config.period), self._on_timer)
+        if config.watches_safety:
+            rospy.Subscriber(config.safety_heartbeat_topic, Header, self._on_heartbeat, queue_size=5,
+                             tcp_nodelay=True)
+        # Not rospy.Timer: its thread dies when ROS time moves backwards (ROSTimeMovedBackwardsException).
+        self.timer = threading.Thread(target=self._timer_loop, name="lics_node_timer", daemon=True)
+        self.timer.start()
         rospy.loginfo("lics_node: policy %s (max_v %.2f m/s, max_w %.2f rad/s, L %.2f m, %s Hz on %s) -> %s",
                       config.policy, config.max_v, config.max_w, config.lookahead, config.rate, config.trigger,
                       config.output_topic)
@@ -412,6 +599,9 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         from lics.ros.convert import ConversionError, scan_from_msg
 
         now = self._now()
+        if now < self.trigger.last_step:
+            with self.lock:
+                self.trigger = _Trigger(self.cfg.period)
         mount, error = self._mount(msg.header.frame_id.lstrip("/"))
         with self.lock:
             if mount is None:
@@ -425,16 +615,22 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
                 self._step(now)
 
     def _on_odom(self, msg) -> None:
-        from lics.ros.convert import ConversionError, odometry_to_pose
+        from lics.ros.convert import ConversionError, odometry_to_pose, stamp_to_sec
 
         now = self._now()
         try:
             pose, vel = odometry_to_pose(msg)
         except ConversionError as exc:
-            self._report("odom_invalid", str(exc))
+            with self.lock:
+                self.controller.set_odometry_invalid(now, str(exc))
             return
         with self.lock:
-            self.controller.set_odometry(pose, vel, now)
+            self.controller.set_odometry(pose, vel, now, stamp_to_sec(msg.header.stamp))
+
+    def _on_heartbeat(self, _msg) -> None:
+        now = self._now()
+        with self.lock:
+            self.controller.set_safety_heartbeat(now)
 
     def _on_plan(self, msg) -> None:
         from lics.ros.convert import ConversionError, path_from_msg
@@ -486,9 +682,26 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         with self.lock:
             self.controller.set_goal(np.array([goal.x, goal.y]))
 
+    def _timer_loop(self) -> None:
+        rospy = self.rospy
+        while not rospy.is_shutdown():
+            try:
+                rospy.sleep(self.cfg.period)
+            except rospy.ROSTimeMovedBackwardsException:
+                pass  # the step below sees the jump, drops the inputs and says so
+            except rospy.ROSInterruptException:
+                return
+            try:
+                self._on_timer(None)
+            except Exception as exc:  # the timer must outlive any error
+                self._report("timer", "control timer step failed: %s: %s" % (type(exc).__name__, exc))
+
     def _on_timer(self, _event) -> None:
         now = self._now()
         with self.lock:
+            if now < self.trigger.last_step:  # the clock moved backwards: re-arm the scan trigger
+                self.trigger = _Trigger(self.cfg.period)
+                self.trigger.last_step = -math.inf
             if self.cfg.trigger == "timer" or now - self.trigger.last_step > 1.5 * self.cfg.period:
                 self._step(now)
 
@@ -497,6 +710,8 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         """Runs one control step and publishes (called with the lock held). Never raises."""
         from lics.ros.convert import action_to_twist
 
+        if now < self.trigger.last_step:  # the clock moved backwards: re-arm the scan trigger
+            self.trigger = _Trigger(self.cfg.period)
         self.trigger.last_step = now
         try:
             if self.raw_plan is not None and self.raw_plan.frame_id != self.cfg.odom_frame:
@@ -504,10 +719,20 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
             out = self.controller.step(now)
         except Exception as exc:  # belt and braces: the controller itself does not raise
             msg = "internal error %s: %s: commanding zero velocity" % (type(exc).__name__, exc)
-            out = StepOutput(STOP, "internal", msg)
-        self.cmd_pub.publish(action_to_twist(out.action))
-        if out.problem:
+            out = StepOutput(STOP, "internal", msg, raw=not self.cfg.watches_safety)
+        if out.raw:
+            self.cmd_pub.publish(action_to_twist(out.action))
+        elif self.stop_pub is not None:
+            self.stop_pub.publish(action_to_twist(STOP))
+        if out.problem in ERROR_PROBLEMS:
+            if self.once.get(out.problem) != out.message.split(":")[0]:
+                self.once[out.problem] = out.message.split(":")[0]
+                self.rospy.logerr("lics_node: %s", out.message)
+        elif out.problem:
             self._report(out.problem, out.message)
+        for kind in [k for k in self.once if k != out.problem]:
+            del self.once[kind]
+            self.rospy.loginfo("lics_node: %s cleared", kind.replace("_", " "))
         for kind, note in list(self.controller.notes.items()):
             if note:
                 self.rospy.loginfo("lics_node: %s", note)
