@@ -49,6 +49,7 @@ catkin_install_python(PROGRAMS
   nodes/joy_teleop
   nodes/${PROJECT_NAME}_node
   nodes/noise_injector
+  nodes/fault_relay
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
@@ -82,4 +83,5 @@ if(CATKIN_ENABLE_TESTING)
   add_rostest(test/rostest/planner_action.test)
   add_rostest(test/rostest/node_io.test)
   add_rostest(test/rostest/record_fsmt.test)
+  add_rostest(test/rostest/faults.test)
 endif()

@@ -10,7 +10,9 @@ backup_clearance: 0.05 # m, back up only when an obstacle is closer than this ah
 steer_range: 1.0       # rad/s, a blocked arc becomes the nearest free one this far in ω at the same v (0: off)
 steer_step: 0.1        # rad/s, ω spacing of the candidate arcs
 max_range: 5.0         # m, farther returns are ignored
+min_valid_fraction: 0.02  # fewer valid returns than this fraction of the beams, right after a scan with many: blind -> stop
 base_frame: base_link
 scan_timeout: 0.2      # s, watchdog: no scan for this long -> zero velocity
 cmd_timeout: 0.15      # s, watchdog: no command for this long (3 periods at 20 Hz) -> zero velocity
-watchdog_rate: 50.0    # Hz
+watchdog_rate: 50.0    # Hz (also the rate of ~heartbeat)
+stamp_tolerance: 0.2   # s, scans stamped further ahead of the clock are dropped (older than scan_timeout too)

@@ -47,6 +47,8 @@
     <arg name="cmd_topic" value="$(arg cmd_topic)"/>
     <!-- Simulated time runs real_time_factor times faster: keep the watchdog's budget at 0.15 s of wall time. -->
     <arg name="watchdog_timeout" value="$(eval 0.15 * max(1.0, float(arg('real_time_factor'))))"/>
+    <arg name="safety_timeout" value="$(eval 0.1 * max(1.0, float(arg('real_time_factor'))))"/>
+    <arg name="stamp_tolerance" value="$(eval 0.2 * max(1.0, float(arg('real_time_factor'))))"/>
   </include>
 
   <node if="$(arg trial)" pkg="lics" type="barn_trial" name="barn_trial" output="screen"

@@ -18,6 +18,12 @@
   <arg name="nodelet_manager" default="" doc="load the safety nodelet into this manager (empty: standalone)"/>
   <arg name="launch_prefix" default="" doc="prefix of lics_node and the safety node, e.g. 'nice -n -10'"/>
   <arg name="watchdog_timeout" default="0.15" doc="safety watchdog: no command for this long (ROS time) -> stop, s"/>
+  <arg name="stamp_tolerance" default="0.2" doc="scans / odometry stamped further ahead of the clock are dropped, s"/>
+  <arg name="safety_timeout" default="0.1" doc="lics_node: no safety heartbeat for this long (ROS time) -> it is gone, s"/>
+  <!-- Dead nodes: lics_node respawns (after 1 s); the safety check respawns too rather than being required: while
+       it is gone lics_node logs it, stops its raw commands and sends zero straight to /cmd_vel, so the base is held
+       still and the stack comes back with the check; required would end lics_node as well, leaving the base with
+       nobody to command zero (only its own command timeout would stop it). -->
 
   <node unless="$(arg use_move_base)" pkg="lics" type="global_planner" name="global_planner" output="screen">
     <rosparam command="load" file="$(find lics)/config/global_planner.yaml"/>
@@ -25,7 +31,8 @@
     <param name="plan_topic" value="$(arg plan_topic)"/>
   </node>
 
-  <node pkg="lics" type="lics_node" name="lics_node" output="screen" launch-prefix="$(arg launch_prefix)">
+  <node pkg="lics" type="lics_node" name="lics_node" output="screen" launch-prefix="$(arg launch_prefix)"
+        respawn="true" respawn_delay="1.0">
     <rosparam command="load" file="$(arg lics_params)"/>
     <param name="policy" value="$(arg policy)"/>
     <param name="model" value="$(arg model)"/>
@@ -37,20 +44,25 @@
     <param name="plan_topic" value="$(arg plan_topic)"/>
     <param name="send_goal" value="$(arg send_goal)"/>
     <param name="cmd_topic" value="$(arg cmd_topic)"/>
+    <param name="safety_timeout" value="$(arg safety_timeout)"/>
+    <param name="stamp_tolerance" value="$(arg stamp_tolerance)"/>
   </node>
 
   <group if="$(arg use_safety)">
     <node if="$(eval arg('nodelet_manager') == '')" pkg="lics" type="safety_check_node" name="safety_check"
-          output="screen" launch-prefix="$(arg launch_prefix)">
+          output="screen" launch-prefix="$(arg launch_prefix)" respawn="true" respawn_delay="1.0">
       <rosparam command="load" file="$(arg safety_params)"/>
       <param name="cmd_timeout" value="$(arg watchdog_timeout)"/>
       <param name="scan_timeout" value="$(eval float(arg('watchdog_timeout')) + 0.05)"/>
+      <param name="stamp_tolerance" value="$(arg stamp_tolerance)"/>
     </node>
     <node unless="$(eval arg('nodelet_manager') == '')" pkg="nodelet" type="nodelet" name="safety_check"
-          args="load lics/SafetyCheckNodelet $(arg nodelet_manager)" output="screen">
+          args="load lics/SafetyCheckNodelet $(arg nodelet_manager)" output="screen"
+          respawn="true" respawn_delay="1.0">
       <rosparam command="load" file="$(arg safety_params)"/>
       <param name="cmd_timeout" value="$(arg watchdog_timeout)"/>
       <param name="scan_timeout" value="$(eval float(arg('watchdog_timeout')) + 0.05)"/>
+      <param name="stamp_tolerance" value="$(arg stamp_tolerance)"/>
     </node>
   </group>
 </launch>

@@ -43,7 +43,7 @@ struct NodeletParams {
   double scan_timeout = 0.2;             // no scan for this long -> zero velocity, s
   double cmd_timeout = 0.15;             // no command for this long -> zero velocity, s (3 periods at 20 Hz)
   double watchdog_rate = 50.0;           // how often the watchdog looks (and republishes zero while stale), Hz
-  double stamp_tolerance = 0.1;          // a scan stamped more than this in the future is dropped, s
+  double stamp_tolerance = 0.2;          // a scan stamped more than this in the future is dropped, s
 
   std::string check() const {
     if (base_frame.empty()) return "base_frame must not be empty";

@@ -340,7 +340,7 @@ inline Points2 invalidRayPoints(const ScanReturns& ret, double reach_m, const Sa
 /// kDropRatio x the previous scan's minus kDropSlack; blind stays until a scan has enough returns again.
 class BlindScanMonitor {
  public:
-  static constexpr double kDropRatio = 0.5;
+  static constexpr double kDropRatio = 0.25;
   static constexpr int kDropSlack = 5;  // beams
 
   explicit BlindScanMonitor(double min_valid_fraction = 0.02, int previous = -1, bool blind = false)

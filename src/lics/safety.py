@@ -383,7 +383,7 @@ class BlindScanMonitor:
     (whatever the counts do) until a scan has enough returns again. ``lics::BlindScanMonitor`` is the C++ twin.
     """
 
-    SUDDEN_DROP_RATIO = 0.5
+    SUDDEN_DROP_RATIO = 0.25
     SUDDEN_DROP_SLACK = 5  # beams
 
     def __init__(self, min_valid_fraction: float, previous: int = -1, blind: bool = False) -> None:

@@ -83,9 +83,16 @@ class SafetyWatchdogTest(unittest.TestCase):
         self.assertGreater(self._drive(make_scan(10.0), 0.5).linear.x, 0.4)
         last = self._drive(make_scan(10.0, frame="ghost_laser"), 0.5)
         self.assertEqual((last.linear.x, last.angular.z), (0.0, 0.0))
-        nan = make_scan(10.0)
-        nan.ranges = [float("nan")] * 720  # no returns at all: free space, the command passes
-        self.assertAlmostEqual(self._drive(nan, 0.5).linear.x, 0.5, places=6)
+        self.assertGreater(self._drive(make_scan(10.0), 0.5).linear.x, 0.4)
+        for bad in (float("nan"), 0.0, float("inf")):  # no data / a covered or blind sensor: never free
+            blind = make_scan(10.0)
+            blind.ranges = [bad] * 720
+            last = self._drive(blind, 1.0)
+            self.assertEqual((last.linear.x, last.angular.z), (0.0, 0.0), "all-%r scan" % bad)
+            self.assertGreater(self._drive(make_scan(10.0), 0.5).linear.x, 0.4, "recovers after all-%r" % bad)
+        nan_ahead = make_scan(3.0)
+        nan_ahead.ranges = [3.0] * 198 + [float("nan")] * 324 + [3.0] * 198  # 45 % NaN straight ahead
+        self.assertLessEqual(self._drive(nan_ahead, 1.0).linear.x, 0.0)
         self.assertTrue(np.isfinite(self.out.last().linear.x))
 
 

@@ -111,7 +111,7 @@ class NodeConfig:
     sector_half_angle: float = 1.5708
     unknown_range: float = 1.0
     min_valid_fraction: float = 0.02
-    stamp_tolerance: float = 0.1
+    stamp_tolerance: float = 0.2
     odom_jump_speed: float = 0.0
     odom_jump_turn_rate: float = 0.0
     jump_hold: float = 0.5
@@ -365,6 +365,7 @@ class LicsController:
         self.odom_time = now
         if jump:
             self.jump_time = now
+            self.goal_reached = False  # judged again on the new pose
             self.odom_problem = ("odom_jump", jump + "; the plan and the policy's memory are dropped")
             self.plan = None
             self.plan_problem = ("plan_after_jump", "waiting for a global plan made after the odometry jump")
@@ -628,9 +629,8 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
             self.controller.set_odometry(pose, vel, now, stamp_to_sec(msg.header.stamp))
 
     def _on_heartbeat(self, _msg) -> None:
-        now = self._now()
-        with self.lock:
-            self.controller.set_safety_heartbeat(now)
+        # No lock: a slow policy step must not delay the heartbeat it is judged by (a float store is atomic).
+        self.controller.set_safety_heartbeat(self._now())
 
     def _on_plan(self, msg) -> None:
         from lics.ros.convert import ConversionError, path_from_msg

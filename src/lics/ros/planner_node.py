@@ -40,6 +40,9 @@ class PlannerNodeConfig:
         update_period: scans are integrated at most this often, s (0 = every scan).
         goal_tolerance: the action succeeds within this distance of the goal, m.
         action_name: name of the action server.
+        odom_jump_speed, odom_jump_turn_rate: a pose step faster than this is an odometry jump: the planner is
+            reset at the new pose (its costmap, built in the old odometry frame, is dropped) and plans again,
+            m/s and rad/s (the Jackal's 2.0 m/s and 4.0 rad/s with a margin).
     """
 
     planner: str = "astar"
@@ -53,11 +56,13 @@ class PlannerNodeConfig:
     update_period: float = 0.05
     goal_tolerance: float = 0.5
     action_name: str = "move_base"
+    odom_jump_speed: float = 2.6
+    odom_jump_turn_rate: float = 5.7
 
     def check(self) -> PlannerNodeConfig:
         if not self.planner:
             raise PlannerNodeError("global_planner ~planner must name a planner (astar, static)")
-        for name in ("publish_period", "goal_tolerance"):
+        for name in ("publish_period", "goal_tolerance", "odom_jump_speed", "odom_jump_turn_rate"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0):
                 raise PlannerNodeError("global_planner ~%s=%r must be a positive finite number" % (name, val))
@@ -122,6 +127,9 @@ class GlobalPlannerNode:  # pragma: no cover - exercised by the rostests
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.tf_errors = (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException)
         self.mounts: Dict[str, Pose2D] = {}
+        from lics.input_checks import OdometryJumpDetector
+
+        self.jumps = OdometryJumpDetector(config.odom_jump_speed, config.odom_jump_turn_rate)
         self.plan_pub = rospy.Publisher(config.plan_topic, PathMsg, queue_size=1, latch=True)
         self.server = actionlib.SimpleActionServer(config.action_name, MoveBaseAction, auto_start=False)
         self.server.register_goal_callback(self._on_action_goal)
@@ -193,12 +201,21 @@ class GlobalPlannerNode:  # pragma: no cover - exercised by the rostests
             pose, _ = odometry_to_pose(msg)
         except ConversionError as exc:
             self._report("odom", str(exc))
+            self.jumps.reset()
             return
         pending = None
+        stamp = msg.header.stamp.to_sec() or self.rospy.get_time()
         with self.lock:
+            jump = self.jumps.update(pose, stamp)
             self.pose = pose
             pending = self.pending_goal
             goal = self.goal
+            if jump and goal is not None:
+                self.planner.reset(pose, goal)  # the costmap was built in the odometry frame that just jumped
+                self.path = None
+                self.last_update = -math.inf
+        if jump:
+            self.rospy.logwarn("global_planner: %s: replanning from the new pose", jump)
         if pending is not None:
             self._start(pending)
             return
@@ -230,6 +247,8 @@ class GlobalPlannerNode:  # pragma: no cover - exercised by the rostests
         with self.lock:
             if self.goal is None or self.pose is None:
                 return
+            if now < self.last_update or now < self.last_publish:  # ROS time moved backwards: re-arm
+                self.last_update = self.last_publish = -math.inf
             if now - self.last_update < self.cfg.update_period:
                 return
             mount = self._mount(msg.header.frame_id.lstrip("/") or "base_link")
