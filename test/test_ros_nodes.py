@@ -403,3 +403,64 @@ def test_sim_node_config_validation():
         load_config(SimNodeConfig, dict_getter({"real_time_factor": 0.0}))
     with pytest.raises(ParamError, match="physics_rate"):
         load_config(SimNodeConfig, dict_getter({"scan_rate": 500.0}))
+
+
+# --- fault injection (the fault relay's core) and the launch files' answer to dead nodes ------------------------
+
+
+def test_fault_injection_transforms():
+    from lics.fault_injection import FaultError, check_fault, odometry_fault, scan_fault, stamp_offset
+
+    r = np.full(720, 3.0)
+    inc = BARN_SCAN.angle_increment
+    assert np.isinf(scan_fault("scan_inf", r, BARN_SCAN.angle_min, inc)[0]).all()
+    assert (scan_fault("scan_zero", r, BARN_SCAN.angle_min, inc)[0] == 0.0).all()
+    assert (scan_fault("scan_negative", r, BARN_SCAN.angle_min, inc)[0] < 0.0).all()
+    front = scan_fault("scan_nan_front", r, BARN_SCAN.angle_min, inc)[0]
+    ang = BARN_SCAN.angles()
+    assert np.isnan(front).sum() == 324 and np.all(np.abs(ang[np.isnan(front)]) < 1.07)
+    ten, a0, inc10 = scan_fault("scan_10_beams", np.linspace(1.0, 8.0, 720), BARN_SCAN.angle_min, inc)
+    assert ten.shape == (10,) and a0 + 9 * inc10 == pytest.approx(-a0, abs=1e-6)
+    rev, a0, inc_r = scan_fault("scan_reversed", np.arange(720.0), BARN_SCAN.angle_min, inc)
+    assert inc_r < 0 and a0 == pytest.approx(BARN_SCAN.angle_max, abs=1e-6) and rev[0] == 719.0
+    assert stamp_offset("scan_stale") == -5.0 and stamp_offset("scan_future") == 5.0 and stamp_offset("x") == 0.0
+    start = Pose2D(1.0, 2.0, math.pi / 2)
+    fwd = odometry_fault("odom_jump_forward", Pose2D(1.0, 3.0, math.pi / 2), start)
+    assert (fwd.x, fwd.y) == pytest.approx((1.0, 8.0))
+    side = odometry_fault("odom_jump_side", Pose2D(1.0, 3.0, math.pi / 2), start)
+    assert (side.x, side.y) == pytest.approx((-4.0, 3.0))
+    assert math.isnan(odometry_fault("odom_nan", start, start).x)
+    assert check_fault("none") == "" and check_fault("clock_back") == "clock_back"
+    with pytest.raises(FaultError, match="scan_inf"):
+        check_fault("scan_infinite")
+
+
+def test_a_reversed_scan_from_the_relay_reads_as_the_original():
+    from lics.fault_injection import scan_fault
+
+    policy = RecordingPolicy()
+    ctl = _ready(policy)
+    r = np.full(720, 4.0)
+    r[100:120] = 0.7
+    rev, a0, inc = scan_fault("scan_reversed", r, BARN_SCAN.angle_min, BARN_SCAN.angle_increment)
+    spec = ScanSpec(720, a0, a0 + inc * 719, 0.1, 30.0, BARN_SCAN.mount)
+    ctl.set_scan(Scan(rev, spec, 1.05), 1.05)
+    assert ctl.step(1.1).problem == ""
+    assert np.array_equal(policy.seen[-1].scan.ranges, r)
+
+
+def test_launch_files_respawn_the_stack_and_scale_the_safety_timeout(monkeypatch):
+    import pathlib
+
+    import roslaunch.config
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(root))  # $(find lics) is this checkout
+    cfg = roslaunch.config.load_config_default([(str(root / "launch" / "barn_sim.launch"),
+                                                 ["real_time_factor:=3.0"])], None, verbose=False)
+    nodes = {n.name: n for n in cfg.nodes}
+    params = {k: p.value for k, p in cfg.params.items()}
+    assert nodes["lics_node"].respawn and nodes["safety_check"].respawn
+    assert nodes["safety_check"].respawn_delay >= 1.0 and not nodes["safety_check"].required
+    assert params["/lics_node/safety_timeout"] == pytest.approx(0.3)
+    assert params["/lics_node/stamp_tolerance"] == pytest.approx(0.6)
