@@ -98,8 +98,11 @@ class FaultSuite(unittest.TestCase):
         wait_for(lambda: self._speed() > 0.3, timeout, "the robot to drive")
 
     def _log_after(self, text: str, t0: float, t1: float) -> Optional[Any]:
-        return next(((tw, m) for tw, _, m in self.logs.snapshot()
-                     if t0 <= tw <= t1 and text in m.msg and m.name != "/fault_relay"), None)
+        """The first log line containing ``text`` (lics_node's first, if it has one) between wall times t0, t1."""
+        hits = [(tw, m) for tw, _, m in self.logs.snapshot()
+                if t0 <= tw <= t1 and text in m.msg and m.name != "/fault_relay"]
+        own = [h for h in hits if h[1].name == "/lics_node"]
+        return (own or hits or [None])[0]
 
     def _first(self, t0: float, pred, timeout: float) -> Optional[Any]:
         try:

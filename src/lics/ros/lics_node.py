@@ -599,12 +599,11 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
     def _on_scan(self, msg) -> None:
         from lics.ros.convert import ConversionError, scan_from_msg
 
-        now = self._now()
-        if now < self.trigger.last_step:
-            with self.lock:
-                self.trigger = _Trigger(self.cfg.period)
         mount, error = self._mount(msg.header.frame_id.lstrip("/"))
         with self.lock:
+            now = self._now()  # read under the lock: steps see a monotonic clock unless it really jumps
+            if now < self.trigger.last_step:  # the clock moved backwards: re-arm the scan trigger
+                self.trigger = _Trigger(self.cfg.period)
             if mount is None:
                 self.controller.set_scan(None, now, "scan_tf", error)
             else:
@@ -697,8 +696,8 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
                 self._report("timer", "control timer step failed: %s: %s" % (type(exc).__name__, exc))
 
     def _on_timer(self, _event) -> None:
-        now = self._now()
         with self.lock:
+            now = self._now()
             if now < self.trigger.last_step:  # the clock moved backwards: re-arm the scan trigger
                 self.trigger = _Trigger(self.cfg.period)
                 self.trigger.last_step = -math.inf
