@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import math
+import pathlib
 import pickle
+import re
 
 import numpy as np
 import pytest
 import torch
 
 from lics.data.features import InputSpec
+from lics.inference.artifact import ArtifactError
 from lics.learning import fused
 from lics.learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from lics.learning.export import ExportError, make_runner
+from lics.learning.export import ExportError, export_runtime, make_runner
 from lics.learning.models import ARCHS, ModelConfig, ModelError, build_model, count_parameters
 from lics.learning.policy import LicsPolicyError, make_lics
 from lics.policies import make_policy
@@ -198,6 +201,9 @@ def test_checkpoint_of_another_architecture_is_refused(tmp_path):
     with pytest.raises(CheckpointError, match="lstm.pt is a 'lstm' checkpoint, expected architecture 'transformer'"):
         load_checkpoint(path, expect_arch="transformer")
     with pytest.raises(CheckpointError, match="lstm"):
+        make_lics(2.0, 3.14, model=path, arch="transformer", backend="torch")
+    export_runtime(path)
+    with pytest.raises(ArtifactError, match="lstm.runtime.json is a 'lstm' model, expected architecture"):
         make_lics(2.0, 3.14, model=path, arch="transformer")
     # weights of one architecture under another's config: re-signed so only the shapes are wrong
     from lics.learning.checkpoint import checkpoint_digest
@@ -270,3 +276,82 @@ def test_lics_policy_stops_on_bad_input_and_resamples_other_lidars(tmp_path):
     assert policy.errors >= 2
     with pytest.raises(LicsPolicyError, match="unknown options"):
         make_lics(2.0, 3.14, model=path, colour="red")
+
+
+# --------------------------------------------------------------------------------------------- shipped model --
+SHIPPED = pathlib.Path(__file__).resolve().parents[1] / "models" / "lics.pt"
+
+
+def test_shipped_checkpoint_records_its_config():
+    assert SHIPPED.is_file(), "the package ships models/lics.pt"
+    ckpt = load_checkpoint(str(SHIPPED), expect_arch="transformer")
+    cfg = ckpt.config
+    assert (cfg.arch, cfg.beams, cfg.patches, cfg.d_model, cfg.heads) == ("transformer", 720, 36, 32, 4)
+    assert (cfg.enc_layers, cfg.dec_layers, cfg.ffn) == (3, 3, 256)
+    assert ckpt.input_spec.laser_clip == 5.0 and ckpt.input_spec.lookahead == 2.0
+    assert (ckpt.max_v, ckpt.max_w) == (2.0, 3.14)
+    data = ckpt.meta["data"]
+    assert data["worlds"] >= 200 and data["samples"] > 50000  # trained on the BARN train split
+    trained_on = {int(re.search(r"world_(\d+)_", name).group(1)) for name in data["bag_names"]}
+    assert len(trained_on) == data["worlds"]
+    assert not trained_on & set(range(0, 300, 6)), "test50 worlds leaked into training"
+
+
+# ------------------------------------------------------------------------------------ run-time artifact ---
+def test_nan_weights_with_a_recomputed_digest_are_refused_at_load(tmp_path):
+    from lics.learning.checkpoint import checkpoint_digest
+
+    path, _ = _save(tmp_path)
+    raw = torch.load(path, weights_only=True)
+    name = sorted(raw["state_dict"])[3]
+    raw["state_dict"][name][...] = float("nan")
+    raw["digest"] = checkpoint_digest(raw)  # re-signed: only the weights are wrong
+    torch.save(raw, path)
+    with pytest.raises(CheckpointError, match=r"m.pt has non-finite weights \(NaN or inf in %s\)" % re.escape(name)):
+        load_checkpoint(path)
+    with pytest.raises(CheckpointError, match="non-finite weights"):
+        export_runtime(path)
+
+
+def test_export_writes_an_artifact_the_run_time_verifies(tmp_path):
+    """``lics export`` output loads without torch objects, and a NaN planted in the ONNX graph (with the manifest's
+    sha256 recomputed, so only the probes can tell) is refused."""
+    import hashlib
+    import json
+
+    import onnx
+    from onnx import numpy_helper
+
+    from lics.inference.artifact import load_runtime_model
+
+    path, model = _save(tmp_path)
+    written = export_runtime(path)
+    desc, runner = load_runtime_model(path)
+    scan, goal = _inputs(1, seed=3)
+    assert np.allclose(runner.run(scan.numpy(), goal.numpy()), model(scan, goal).detach().numpy(), atol=1e-4)
+    assert desc.digest == load_checkpoint(path).digest
+    proto = onnx.load(written["onnx"])
+    init = max(proto.graph.initializer, key=lambda t: int(np.prod(t.dims)))
+    arr = numpy_helper.to_array(init).copy()
+    arr.flat[0] = np.nan
+    init.CopyFrom(numpy_helper.from_array(arr, init.name))
+    data = proto.SerializeToString()
+    with open(written["onnx"], "wb") as f:
+        f.write(data)
+    man = json.load(open(written["manifest"]))
+    man["onnx"]["sha256"] = hashlib.sha256(data).hexdigest()
+    json.dump(man, open(written["manifest"], "w"))
+    with pytest.raises(ArtifactError, match="not finite .*refusing it"):
+        load_runtime_model(path)
+
+
+def test_lics_train_writes_the_run_time_artifact_of_its_best_checkpoint(tmp_path):
+    from lics.inference.artifact import artifact_paths, file_sha256, read_manifest
+    from lics.learning.dataset import synthetic_dataset
+    from lics.learning.train import TrainConfig, train
+
+    out = str(tmp_path / "t.pt")
+    summary = train(synthetic_dataset(64), out, ModelConfig(), TrainConfig(epochs=1, batch=32))
+    man = read_manifest(artifact_paths(out)[2])
+    assert man["checkpoint"]["sha256"] == file_sha256(out) and summary["runtime"]["onnx"].endswith("t.onnx")
+    assert make_policy("lics", max_v=1.0, max_w=1.0, model=out).backend == "onnx"
