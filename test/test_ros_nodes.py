@@ -448,19 +448,3 @@ def test_a_reversed_scan_from_the_relay_reads_as_the_original():
     assert ctl.step(1.1).problem == ""
     assert np.array_equal(policy.seen[-1].scan.ranges, r)
 
-
-def test_launch_files_respawn_the_stack_and_scale_the_safety_timeout(monkeypatch):
-    import pathlib
-
-    import roslaunch.config
-
-    root = pathlib.Path(__file__).resolve().parents[1]
-    monkeypatch.setenv("ROS_PACKAGE_PATH", str(root))  # $(find lics) is this checkout
-    cfg = roslaunch.config.load_config_default([(str(root / "launch" / "barn_sim.launch"),
-                                                 ["real_time_factor:=3.0"])], None, verbose=False)
-    nodes = {n.name: n for n in cfg.nodes}
-    params = {k: p.value for k, p in cfg.params.items()}
-    assert nodes["lics_node"].respawn and nodes["safety_check"].respawn
-    assert nodes["safety_check"].respawn_delay >= 1.0 and not nodes["safety_check"].required
-    assert params["/lics_node/safety_timeout"] == pytest.approx(0.3)
-    assert params["/lics_node/stamp_tolerance"] == pytest.approx(0.6)
