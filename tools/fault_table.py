@@ -21,7 +21,10 @@ def main(path: str) -> int:
     for r in report["rows"]:
         stop = "%.2f" % r["time_to_stop"] if r.get("time_to_stop") is not None else "-"
         budget = "%.2f" % r["budget"] if r.get("budget") is not None else "-"
-        log = (r.get("log") or "").split(": commanding")[0]
+        log = (r.get("log") or "").split(": commanding")[0].replace("lics_node: lics_node:", "lics_node:")
+        log = log.replace("global_planner: global_planner:", "global_planner:")
+        if len(log) > 110:
+            log = log[:107] + "..."
         if r["fault"] == "scan_reversed":
             log = "drove on at %.2f m/s mean" % r.get("mean_v", 0.0)
         elif r["fault"] == "goal":
