@@ -52,8 +52,8 @@ EXPECT = {
 # The blind-sensor faults come first, among the obstacles: in the open (the last metre of a BARN world sees
 # nothing) a sensor judged blind cannot be told from a working one, and the robot stays stopped.
 SEQUENCE = ["scan_inf", "scan_zero", "scan_nan", "scan_negative", "scan_nan_front", "kill_safety", "scan_stale",
-            "scan_future", "scan_10_beams", "scan_reversed", "kill_lics_node", "odom_nan", "odom_jump_forward",
-            "odom_jump_side", "clock_back"]
+            "scan_future", "scan_10_beams", "scan_reversed", "clock_back", "kill_lics_node", "odom_nan",
+            "odom_jump_forward", "odom_jump_side"]
 HOLD = 1.0  # s of ROS time each fault lasts
 JUMP_HOLD = 0.5  # s, lics_node's jump_hold: after an odometry jump it may drive on (on the new pose) after this
 LATENCY = 0.03  # s of wall time allowed for the relay and rospy hops (x rtf in ROS time)
@@ -90,6 +90,17 @@ class FaultSuite(unittest.TestCase):
     def _collided(self, after: float = 0.0) -> bool:
         return any(m.data for tw, _, m in self.collision.snapshot() if tw >= after)
 
+    def _goal_distance(self) -> float:
+        m = self.truth.last()
+        if m is None:
+            return float("inf")
+        p = m.pose.pose.position
+        return ((p.x - GOAL_WORLD[0]) ** 2 + (p.y - GOAL_WORLD[1]) ** 2) ** 0.5
+
+    def _at_goal(self) -> bool:
+        """Really there (ground truth), not where a faulty odometry put it."""
+        return self._goal_distance() < 1.0
+
     def _speed(self) -> float:
         m = self.truth.last()
         return abs(m.twist.twist.linear.x) if m is not None else 0.0
@@ -124,6 +135,7 @@ class FaultSuite(unittest.TestCase):
     def test_faults(self) -> None:
         self._wait_driving(40.0)
         self._sleep_ros(1.0)
+        self.t_first = time.monotonic()
         failures: List[str] = []
         for fault in SEQUENCE:
             if fault == "kill_safety":
@@ -131,8 +143,10 @@ class FaultSuite(unittest.TestCase):
             elif fault == "kill_lics_node":
                 row = self._kill_lics_node()
             else:
+                if self._at_goal():
+                    failures.append("%s: not tried, the goal was reached before it" % fault)
+                    continue
                 self._wait_driving()
-                self._sleep_ros(0.2)
                 row = self._inject(fault)
             if not row["survived"]:
                 failures.append("%s: %s" % (fault, row["why"]))
@@ -153,7 +167,7 @@ class FaultSuite(unittest.TestCase):
         if fault == "scan_reversed":  # the same physical scan: the robot must simply drive on
             during = [m for tw, _, m in self.cmd.snapshot() if t0 < tw <= t_clear]
             mean_v = sum(m.linear.x for m in during) / max(1, len(during))
-            if mean_v < 0.3:
+            if mean_v < 0.3 and not self._at_goal():
                 why.append("mean speed %.2f m/s while the scan was described right to left" % mean_v)
             if self._collided(t0):
                 why.append("collision")
@@ -180,7 +194,7 @@ class FaultSuite(unittest.TestCase):
             if moved:
                 why.append("%d non-zero commands while the fault lasted" % len(moved))
         recovered = self._first(t_clear, lambda m: m.linear.x > 0.05, 10.0)
-        if recovered is None:
+        if recovered is None and not self._at_goal():
             why.append("did not drive again within 10 s of wall time")
         log = self._log_after(text, t0, time.monotonic() + 0.5)
         if log is None:
@@ -197,7 +211,6 @@ class FaultSuite(unittest.TestCase):
 
     def _kill(self, node: str):
         self._wait_driving()
-        self._sleep_ros(0.2)
         pid = _pid_of(node)
         t0_ros, t0 = rospy.get_time(), time.monotonic()
         os.kill(pid, signal.SIGKILL)
@@ -267,12 +280,12 @@ class FaultSuite(unittest.TestCase):
                          recovered=round((recovered[0] - t0) * self.rtf, 2) if recovered else None)
 
     def _goal(self) -> Dict[str, Any]:
-        t0 = time.monotonic()
         why = []
         try:
-            wait_for(lambda: self._log_after("reached", t0 - 5.0, time.monotonic()), 60.0, "the goal")
+            wait_for(lambda: self._goal_distance() < 0.6 and self._speed() < 1e-3, 60.0,
+                     "the robot at rest at the goal")
         except AssertionError:
-            why.append("no 'goal reached' log within 60 s")
+            why.append("not at rest within 0.6 m of the goal within 60 s")
         t1 = time.monotonic()
         self._sleep_ros(2.0)
         moving = [m for tw, _, m in self.cmd.snapshot() if tw > t1 + 0.05 and _moving(m)]
@@ -282,6 +295,11 @@ class FaultSuite(unittest.TestCase):
         dist = ((pose.x - GOAL_WORLD[0]) ** 2 + (pose.y - GOAL_WORLD[1]) ** 2) ** 0.5
         if dist > 1.0:
             why.append("%.2f m from the goal" % dist)
+        reached = [tw for tw, _, m in self.logs.snapshot() if "reached" in m.msg and m.name == "/lics_node"]
+        if not reached:
+            why.append("lics_node never logged the goal reached")
+        elif any(tw > reached[-1] + 0.05 and _moving(m) for tw, _, m in self.cmd.snapshot()):
+            why.append("a non-zero command after the goal was reached")
         if self._speed() > 1e-3:
             why.append("still moving at %.2f m/s" % self._speed())
         if self._collided(0.0):
