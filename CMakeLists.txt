@@ -51,6 +51,7 @@ catkin_install_python(PROGRAMS
   nodes/keyboard_teleop
   nodes/${PROJECT_NAME}_node
   nodes/noise_injector
+  nodes/fault_relay
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
@@ -86,4 +87,5 @@ if(CATKIN_ENABLE_TESTING)
   add_rostest(test/rostest/record_fsmt.test)
   add_rostest(test/rostest/record_gamepad.test)
   add_rostest(test/rostest/record_keyboard.test)
+  add_rostest(test/rostest/faults.test)
 endif()
