@@ -55,10 +55,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-failed", action="store_true",
                         help="keep the bags of collided / timed-out trials too (useful with --driver)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from lics.executor import add_executor_arguments
+
+    add_executor_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from lics.data.record import RecordConfig, RecordError, _make_driver, _make_expert, record
+    from lics.executor import ExecutorError, executor_from_args
     from lics.planning.base import canonical_planner, make_planner
     from lics.world import WorldError, split_indices
 
@@ -84,18 +88,22 @@ def run(args: argparse.Namespace) -> int:
             _check_policy(lambda: _make_driver(config), "--driver", driver)
         _check_policy(lambda: make_planner(args.planner), "--planner", args.planner)
         check_output_dir(args.out, "--out")
+        executor = executor_from_args(args) if args.executor == "ray" else None
     except UserError:
         raise
-    except (RecordError, WorldError, ValueError) as exc:
+    except (RecordError, WorldError, ExecutorError, ValueError) as exc:
         raise UserError(str(exc)) from None
     try:
         summary = record(args.worlds, indices, args.out, config, workers=max(1, args.workers),
-                         progress=not args.no_progress)
-    except RecordError as exc:
+                         progress=not args.no_progress, executor=executor)
+    except (RecordError, ExecutorError) as exc:
         raise UserError(str(exc)) from None
     except KeyboardInterrupt:
         print("lics record: interrupted; finished bags are kept, re-run to continue", file=sys.stderr)
         return 130
+    finally:
+        if executor is not None:
+            executor.close()
     print(json.dumps(summary, indent=1, sort_keys=True))
     return 0 if not summary["world_errors"] else 1
 

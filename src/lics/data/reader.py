@@ -500,7 +500,8 @@ def _bag_info(s: BagSamples, root: str) -> Dict[str, Any]:
 
 
 def read_bags(paths: Sequence[str], config: ReaderConfig = ReaderConfig(), root: str = "", workers: int = 1,
-              strict: bool = False, progress: bool = False, skip_bad: Optional[bool] = None) -> DemoDataset:
+              strict: bool = False, progress: bool = False, skip_bad: Optional[bool] = None,
+              executor: Optional[Any] = None) -> DemoDataset:
     """Reads bags into one :class:`DemoDataset`.
 
     An unreadable bag (truncated, corrupt, a required topic missing, no usable sample) is skipped with a warning
@@ -514,6 +515,8 @@ def read_bags(paths: Sequence[str], config: ReaderConfig = ReaderConfig(), root:
         strict: raise on the first unreadable bag instead of skipping it.
         progress: a tqdm bar on stderr.
         skip_bad: older spelling of ``not strict`` (when given, it wins).
+        executor: an :class:`lics.executor.Executor` (e.g. a Ray cluster whose nodes see ``paths``) that reads
+            the bags instead of ``workers`` local processes; the result is the same, in the order of ``paths``.
 
     Raises:
         ReaderError: no bag gave samples, or (``strict``) a bag is unreadable.
@@ -525,7 +528,12 @@ def read_bags(paths: Sequence[str], config: ReaderConfig = ReaderConfig(), root:
         raise ReaderError("no bags to read")
     jobs = [(p, config) for p in paths]
     reader = _SafeReader(not strict)
-    if workers > 1 and len(jobs) > 1:
+    if executor is not None:
+        ordered: List[Any] = [None] * len(jobs)
+        for i, r in _consume_iter(executor.run(reader, jobs), len(jobs), progress):
+            ordered[i] = r
+        results = ordered
+    elif workers > 1 and len(jobs) > 1:
         import multiprocessing as mp
 
         with mp.get_context("fork").Pool(workers) as pool:
@@ -567,6 +575,14 @@ class _SafeReader:
                 raise
             log.warning("skipping an unreadable bag: %s", exc)
             return str(exc)
+
+
+def _consume_iter(it: Any, total: int, progress: bool) -> Any:
+    if progress:
+        from tqdm import tqdm
+
+        return tqdm(it, total=total, desc="bags", unit="bag", dynamic_ncols=True)
+    return it
 
 
 def _consume(it: Any, total: int, progress: bool) -> List[Any]:
