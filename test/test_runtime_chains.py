@@ -38,7 +38,7 @@ def _obs(ranges):
 def test_safety_layer_passes_a_free_command_and_stops_one_into_a_wall():
     layer = SafetyLayer(_Forward())
     assert layer.name == "forward" and layer.guide_plan is not None
-    free = np.full(720, np.inf)
+    free = np.full(720, 4.0)  # returns all round, 4 m away (a scan with none is a blind sensor: stop)
     assert layer.act(_obs(free)) == Action(1.5, 0.0)
     wall = free.copy()
     wall[340:380] = 0.35  # a return 0.4 m ahead of base_link, straight on
