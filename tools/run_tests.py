@@ -221,14 +221,25 @@ def main() -> int:
         rc = _run(["catkin_make", "run_tests", "-j1"], cwd=args.workspace, env=env, log=log)
         gtest = glob.glob(os.path.join(results_dir, "lics", "gtest-*.xml"))
         rtest = glob.glob(os.path.join(results_dir, "lics", "rostest-*.xml"))
+        # rostest writes two files per .test: rostest-*.xml, whose one wrapper case only says whether the test
+        # node ran (it passes when the node's own assertions fail), and rosunit-*.xml with the node's test cases.
+        # Passes and failures come from rosunit-*; a failing wrapper (the node never started, or timed out) adds
+        # a failure; a .test without any rosunit result is a failure.
+        runit = glob.glob(os.path.join(results_dir, "lics", "rosunit-*.xml"))
         for name, files in (("gtest", gtest), ("rostest", rtest)):
             if not files:
                 results.append((name, 0, 1))
                 print("%s produced no result files under %s" % (name, results_dir))
                 continue
-            p, f = _junit_counts(files)
+            if name == "rostest":
+                p, f = _junit_counts(runit) if runit else (0, 0)
+                f += len(_failures(files)) + max(0, len(files) - len(runit))
+                bad = _failures(runit) + _failures(files)
+            else:
+                p, f = _junit_counts(files)
+                bad = _failures(files)
             results.append((name, p, f))
-            for line in _failures(files):
+            for line in bad:
                 print("FAILED %s %s" % (name, line))
         if rc != 0 and not any(f for _, _, f in results):
             results.append(("catkin_make run_tests", 0, 1))
