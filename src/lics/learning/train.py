@@ -192,15 +192,21 @@ def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.O
 def train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, scan: torch.Tensor, goal: torch.Tensor,
                target: torch.Tensor, lr: float, grad_clip: float) -> torch.Tensor:
     """One optimiser step on a batch (``scan`` (B, H), ``goal`` (B, 2), ``target`` (B, 2)); returns the loss."""
+    loss = F.mse_loss(model(scan, goal), target)
+    _descend(model, opt, loss, lr, grad_clip)
+    return loss.detach()
+
+
+def _descend(net: torch.nn.Module, opt: torch.optim.Optimizer, loss: torch.Tensor, lr: float,
+             grad_clip: float) -> None:
+    """Back-propagates ``loss`` and takes one optimiser step at ``lr`` (gradient-norm clip when > 0)."""
     for g in opt.param_groups:
         g["lr"] = lr
-    loss = F.mse_loss(model(scan, goal), target)
     opt.zero_grad(set_to_none=True)
     loss.backward()
     if grad_clip > 0:
-        torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+        torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
     opt.step()
-    return loss.detach()
 
 
 def _sharded_step(net: torch.nn.Module, opt: torch.optim.Optimizer, scan: torch.Tensor, goal: torch.Tensor,
@@ -210,16 +216,9 @@ def _sharded_step(net: torch.nn.Module, opt: torch.optim.Optimizer, scan: torch.
     The loss is ``ranks / (2 B)`` times the rank's summed squared error, so DDP's average over ranks is the
     gradient of the mean over the global batch of ``B`` samples (as one process would compute it).
     """
-    for g in opt.param_groups:
-        g["lr"] = lr
     part = distributed.shard(int(target.shape[0]), ctx)
     sq = F.mse_loss(net(scan[part], goal[part]), target[part], reduction="sum")
-    loss = sq * (ctx.world_size / (2.0 * int(target.shape[0])))
-    opt.zero_grad(set_to_none=True)
-    loss.backward()
-    if grad_clip > 0:
-        torch.nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
-    opt.step()
+    _descend(net, opt, sq * (ctx.world_size / (2.0 * int(target.shape[0]))), lr, grad_clip)
     return sq.detach()
 
 
