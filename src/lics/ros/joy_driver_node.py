@@ -76,10 +76,9 @@ def main(argv: Optional[List[str]] = None) -> int:  # pragma: no cover - the nod
             print("joy_driver: the ROS joy package is installed; running %s instead" % joy_node, flush=True)
             os.execv(joy_node, [joy_node] + argv[1:])
     import rospy
-    from sensor_msgs.msg import Joy
 
     from lics.ros.params import ParamError, load_config, rospy_getter
-    from lics.ros.rosutil import install_ros_logging
+    from lics.ros.rosutil import install_ros_logging, joy_publisher
     from lics.teleop.joystick import JoystickDriver
 
     rospy.init_node("joy_node", argv=argv)
@@ -89,13 +88,7 @@ def main(argv: Optional[List[str]] = None) -> int:  # pragma: no cover - the nod
     except (ParamError, JoystickError) as exc:
         rospy.logfatal("joy_driver: %s", exc)
         return 1
-    pub = rospy.Publisher("joy", Joy, queue_size=10)
-
-    def publish(value) -> None:
-        msg = Joy(axes=list(value.axes), buttons=list(value.buttons))
-        msg.header.stamp = rospy.Time.now()
-        msg.header.frame_id = cfg.frame_id
-        pub.publish(msg)
+    pub, publish = joy_publisher(cfg.frame_id)
 
     rospy.loginfo("joy_driver: %s -> %s (deadzone %.2f, autorepeat %.0f Hz)", cfg.dev, pub.resolved_name,
                   cfg.deadzone, cfg.autorepeat_rate)

@@ -70,10 +70,9 @@ class DriverView:  # pragma: no cover - needs rospy; the picture itself is teste
 
 def main(argv: Optional[List[str]] = None) -> int:  # pragma: no cover - the nodes/keyboard_teleop entry point
     import rospy
-    from sensor_msgs.msg import Joy
 
     from lics.ros.params import ParamError, load_config, rospy_getter
-    from lics.ros.rosutil import install_ros_logging
+    from lics.ros.rosutil import install_ros_logging, joy_publisher
     from lics.teleop.keyboard import KeyboardDriver
 
     rospy.init_node("keyboard_teleop", argv=argv)
@@ -83,13 +82,7 @@ def main(argv: Optional[List[str]] = None) -> int:  # pragma: no cover - the nod
     except (ParamError, KeyboardError) as exc:
         rospy.logfatal("keyboard_teleop: %s", exc)
         return 1
-    pub = rospy.Publisher("joy", Joy, queue_size=10)
-
-    def publish(value) -> None:
-        msg = Joy(axes=list(value.axes), buttons=list(value.buttons))
-        msg.header.stamp = rospy.Time.now()
-        msg.header.frame_id = "keyboard"
-        pub.publish(msg)
+    _, publish = joy_publisher("keyboard")
 
     view = DriverView(cfg) if cfg.view else None
     driver = KeyboardDriver(cfg, publish, view=view.lines if view else None)

@@ -7,7 +7,7 @@ from typing import Optional
 
 from lics.logutil import Throttle
 
-__all__ = ["RosLogHandler", "Throttle", "install_ros_logging"]
+__all__ = ["RosLogHandler", "Throttle", "install_ros_logging", "joy_publisher"]
 
 
 class RosLogHandler(logging.Handler):
@@ -59,3 +59,23 @@ def tune_for_latency(switch_interval: float = 0.0005) -> None:
     sys.setswitchinterval(float(switch_interval))
     gc.collect()
     gc.freeze()
+
+
+def joy_publisher(frame_id: str, topic: str = "joy"):
+    """A ``sensor_msgs/Joy`` publisher on ``topic`` and the callback that publishes a driver's value.
+
+    Returns ``(publisher, publish)``; ``publish(value)`` sends ``value.axes`` / ``value.buttons`` stamped now in
+    ``frame_id`` (the gamepad and keyboard drivers' output, ``joy_node``'s message).
+    """
+    import rospy
+    from sensor_msgs.msg import Joy
+
+    pub = rospy.Publisher(topic, Joy, queue_size=10)
+
+    def publish(value) -> None:
+        msg = Joy(axes=list(value.axes), buttons=list(value.buttons))
+        msg.header.stamp = rospy.Time.now()
+        msg.header.frame_id = frame_id
+        pub.publish(msg)
+
+    return pub, publish
