@@ -218,8 +218,10 @@ def load_runtime_model(model: str, expect_arch: Optional[str] = None, threads: i
         raise ArtifactError("%s is a %r model, expected architecture %r" % (man_path, desc.arch, expect_arch))
     if not os.path.exists(onnx_path):
         raise ArtifactError("%s is missing (named by %s); run `%s`" % (onnx_path, man_path, export_command(model)))
+    with open(onnx_path, "rb") as f:
+        data = f.read()
     recorded = str(man["onnx"].get("sha256", ""))
-    actual = file_sha256(onnx_path)
+    actual = hashlib.sha256(data).hexdigest()
     if actual != recorded:
         raise ArtifactError(
             "%s does not match its manifest %s (sha256 %s..., recorded %s...): a replaced or tampered network; "
@@ -233,8 +235,6 @@ def load_runtime_model(model: str, expect_arch: Optional[str] = None, threads: i
                 "%s and %s were exported from another version of %s (stale run-time artifact); run `%s`"
                 % (onnx_path, man_path, ckpt_path, export_command(model))
             )
-    with open(onnx_path, "rb") as f:
-        data = f.read()
     try:
         runner = OnnxRunner(data, threads=threads)
     except RunnerError as exc:

@@ -22,7 +22,7 @@ from typing import Any, Dict, Optional, Tuple
 import numpy as np
 
 from lics.data.features import FeatureError, InputSpec, model_input
-from lics.inference.artifact import ArtifactError, RuntimeModel, load_runtime_model
+from lics.inference.artifact import ArtifactError, RuntimeModel, artifact_paths, load_runtime_model
 from lics.runtime.layers import StepContext
 from lics.types import STOP, Action, Observation
 
@@ -207,7 +207,7 @@ def _load_cached(path: str, backend: str, expect_arch: Optional[str]) -> Tuple[A
     if backend not in BACKENDS:
         raise LicsPolicyError("backend=%r must be one of %s" % (backend, ", ".join(BACKENDS)))
     stamps = []
-    for f in (path, os.path.splitext(path)[0] + ".onnx"):
+    for f in artifact_paths(path)[:2]:
         try:
             stamps.append(os.path.getmtime(f))
         except OSError:
