@@ -16,10 +16,14 @@ from lics.cli import main
 from lics.distance_transform import distance_cells
 from lics.policies import policy_names
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# lics_release needs the authors' weights, which the package does not ship (../shared/peer beside the checkout);
+# without them it is left out here and test_release.py says why.
+RELEASE = os.path.join(ROOT, "..", "shared", "peer", "lics_release_transformer_99.pth")
 # A generated world (the second of `make bench`'s), a short trial at the top speed, execution noise on: the
 # DWA timeout that used to differ between runs set in after about 7.5 s of this world.
 WORLD, SEED, MAX_V, TIMEOUT = 1, 5000, 2.0, 8.0
-CASES = [(p, "static") for p in policy_names()] + [("fsmt", "astar")]
+CASES = [(p, "static") for p in policy_names() if p != "lics_release" or os.path.exists(RELEASE)] + [("fsmt", "astar")]
 
 
 def _argv(policy: str, planner: str):
