@@ -11,6 +11,11 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+try:  # the plain-Python walk below runs without it (slowly)
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
+
 from lics.types import Path, Pose2D
 
 __all__ = [
@@ -85,48 +90,98 @@ def local_goal(plan: Optional[Path], pose: Pose2D, lookahead: float) -> LocalGoa
         raise GeometryError("plan points have shape %s, expected (n, 2)" % (pts.shape,))
     if not np.all(np.isfinite(pts)):
         return LocalGoal(0.0, 0.0, 1.0, 0.0, False)
-    local = pose.to_local(pts)
-    gx, gy = _lookahead_point(local, lookahead)
+    gx, gy = _lookahead_point(pts, pose, float(lookahead))
     n = math.hypot(gx, gy)
     if n < 1e-9:
         return LocalGoal(gx, gy, 1.0, 0.0, True)
     return LocalGoal(gx, gy, gx / n, gy / n, True)
 
 
-def _lookahead_point(local: np.ndarray, lookahead: float) -> Tuple[float, float]:
-    """First point at distance >= ``lookahead`` along the polyline ``local`` (robot at the origin).
+def _lookahead_point(pts: np.ndarray, pose: Pose2D, lookahead: float) -> Tuple[float, float]:
+    """First point at distance >= ``lookahead`` along the polyline ``pts`` (odom), in the frame of ``pose``.
 
     The walk starts at the robot's projection onto the nearest segment, so the part of the plan behind the robot
     is ignored, and crossings are interpolated inside segments, so a sparse plan (e.g. 0.15 m grid cells) gives
     the same goal as a dense one. Falls back to the last point when the plan ends inside the circle.
+
+    The walk is :func:`_lookahead_kernel` (numba); the one test it leaves here, whether the walk's start is
+    already beyond L, uses Python's ``math.hypot`` (whose last bit differs from the C library's ``hypot`` that
+    the kernel and numpy use, and differs between Python versions), as the goal always did.
     """
-    if local.shape[0] == 1:
-        return float(local[0, 0]), float(local[0, 1])
-    a = local[:-1]
-    d = local[1:] - a
-    seg_len2 = np.einsum("ij,ij->i", d, d)
-    t = np.clip(-np.einsum("ij,ij->i", a, d) / np.maximum(seg_len2, 1e-18), 0.0, 1.0)
-    proj = a + t[:, None] * d
-    i = int(np.argmin(np.einsum("ij,ij->i", proj, proj)))
-    # Segments from the projection onwards: [proj_i -> p_{i+1}], [p_{i+1} -> p_{i+2}], ...
-    starts = np.vstack([proj[i : i + 1], local[i + 1 : -1]])
-    ends = local[i + 1 :]
-    far = np.nonzero(np.hypot(ends[:, 0], ends[:, 1]) >= lookahead)[0]
-    if far.size == 0:
-        return float(local[-1, 0]), float(local[-1, 1])
-    k = int(far[0])
-    p, q = starts[k], ends[k]
-    if math.hypot(p[0], p[1]) >= lookahead:  # the projection itself is already beyond L
-        return float(p[0]), float(p[1])
-    # Solve |p + s (q - p)| = L for the s in [0, 1] where the segment leaves the circle.
-    dq = q - p
-    qa = float(dq @ dq)
-    qb = 2.0 * float(p @ dq)
-    qc = float(p @ p) - lookahead * lookahead
-    disc = max(0.0, qb * qb - 4.0 * qa * qc)
-    s = (-qb + math.sqrt(disc)) / (2.0 * qa) if qa > 0 else 1.0
-    s = min(1.0, max(0.0, s))
-    return float(p[0] + s * dq[0]), float(p[1] + s * dq[1])
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    found, px, py, gx, gy = _lookahead_kernel(np.ascontiguousarray(pts), float(pose.x), float(pose.y), c, s,
+                                              lookahead)
+    if found and math.hypot(px, py) >= lookahead:  # the projection itself is already beyond L
+        return float(px), float(py)
+    return float(gx), float(gy)
+
+
+def _lookahead_kernel(pts: np.ndarray, x: float, y: float, c: float, s: float,
+                      lookahead: float) -> Tuple[bool, float, float, float, float]:
+    """The walk of :func:`_lookahead_point` on ``pts`` (n >= 1, odom) seen from the pose ``(x, y)`` with
+    ``(cos, sin)`` of its yaw ``(c, s)``: ``(found, px, py, gx, gy)``.
+
+    ``found``: a point beyond L was reached; ``(px, py)`` is then the start of the segment that leaves the circle
+    (the caller returns it when it lies beyond L itself) and ``(gx, gy)`` the crossing inside that segment.
+    Without one, ``(gx, gy)`` is the plan's last point. Every float operation is the one numpy did element-wise
+    in the vectorised form (``0.0 + a*b + c*d`` as einsum sums, numpy's clip and maximum with their NaN rules,
+    argmin's first minimum), so the results are the same to the bit.
+    """
+    n = pts.shape[0]
+    lx = np.empty(n)
+    ly = np.empty(n)
+    ns = -s
+    for j in range(n):  # Pose2D.to_local
+        dx = pts[j, 0] - x
+        dy = pts[j, 1] - y
+        lx[j] = c * dx + s * dy
+        ly[j] = ns * dx + c * dy
+    if n == 1:
+        return False, lx[0], ly[0], lx[0], ly[0]
+    # the robot's projection onto the nearest segment (the first nearest one)
+    best = 0.0
+    i = -1
+    bx = 0.0
+    by = 0.0
+    for j in range(n - 1):
+        ax, ay = lx[j], ly[j]
+        dx, dy = lx[j + 1] - ax, ly[j + 1] - ay
+        seg = 0.0 + dx * dx + dy * dy
+        if not (seg >= 1e-18 or seg != seg):  # np.maximum(seg, 1e-18)
+            seg = 1e-18
+        t = -(0.0 + ax * dx + ay * dy) / seg
+        if t == t:  # np.clip(t, 0, 1), NaN kept
+            t = t if t > 0.0 else 0.0
+            t = t if t < 1.0 else 1.0
+        qx, qy = ax + t * dx, ay + t * dy
+        d2 = 0.0 + qx * qx + qy * qy
+        if i < 0 or d2 < best or d2 != d2:  # np.argmin: the first minimum, or the first NaN
+            best, i, bx, by = d2, j, qx, qy
+            if d2 != d2:
+                break
+    # segments from the projection onwards: [proj_i -> p_{i+1}], [p_{i+1} -> p_{i+2}], ...
+    for j in range(i + 1, n):
+        if np.hypot(lx[j], ly[j]) >= lookahead:
+            if j == i + 1:
+                px, py = bx, by
+            else:
+                px, py = lx[j - 1], ly[j - 1]
+            # solve |p + s (q - p)| = L for the s in [0, 1] where the segment leaves the circle
+            dqx, dqy = lx[j] - px, ly[j] - py
+            qa = 0.0 + dqx * dqx + dqy * dqy
+            qb = 2.0 * (0.0 + px * dqx + py * dqy)
+            qc = (0.0 + px * px + py * py) - lookahead * lookahead
+            disc = qb * qb - 4.0 * qa * qc
+            disc = disc if disc > 0.0 else 0.0  # max(0.0, disc)
+            f = (-qb + math.sqrt(disc)) / (2.0 * qa) if qa > 0 else 1.0
+            f = f if f > 0.0 else 0.0
+            f = f if f < 1.0 else 1.0
+            return True, px, py, px + f * dqx, py + f * dqy
+    return False, lx[n - 1], ly[n - 1], lx[n - 1], ly[n - 1]
+
+
+if numba is not None:
+    _lookahead_kernel = numba.njit(cache=True, nogil=True)(_lookahead_kernel)
 
 
 def clean_ranges(ranges: np.ndarray, range_min: float, range_max: float, fill: float) -> np.ndarray:
