@@ -8,9 +8,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 import numpy as np
+
+try:  # Scan.points_base is one compiled pass with it, numpy without
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
 
 __all__ = [
     "Action",
@@ -119,12 +124,59 @@ class Scan:
 
     def points_base(self, max_range: Optional[float] = None) -> np.ndarray:
         """Valid returns as points ``(n, 2)`` in base_link (metres)."""
+        spec = self.spec
         r = np.asarray(self.ranges, dtype=np.float64)
-        hi = self.spec.range_max if max_range is None else min(max_range, self.spec.range_max)
-        ok = np.isfinite(r) & (r >= self.spec.range_min) & (r <= hi)
-        ang = self.spec.angles()[ok]
+        hi = spec.range_max if max_range is None else min(max_range, spec.range_max)
+        if _points_kernel is not None and r.ndim == 1 and r.shape[0] == spec.beams:
+            cos, sin = _beam_trig(spec)
+            m = spec.mount
+            return _points_kernel(r, cos, sin, float(spec.range_min), float(hi), float(m.x), float(m.y),
+                                  math.cos(m.yaw), math.sin(m.yaw))
+        ok = np.isfinite(r) & (r >= spec.range_min) & (r <= hi)
+        ang = spec.angles()[ok]
         pts = np.stack([r[ok] * np.cos(ang), r[ok] * np.sin(ang)], axis=1)
-        return self.spec.mount.to_parent(pts)
+        return spec.mount.to_parent(pts)
+
+
+_TRIG: Dict[Tuple[int, float, float], Tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _beam_trig(spec: ScanSpec) -> Tuple[np.ndarray, np.ndarray]:
+    """``cos``, ``sin`` of ``spec.angles()`` (laser frame), computed once per beam layout (numpy's cos of a
+    beam is the same whether it is taken over all beams or over the valid ones)."""
+    key = (spec.beams, spec.angle_min, spec.angle_max)
+    trig = _TRIG.get(key)
+    if trig is None:
+        ang = spec.angles()
+        trig = (np.cos(ang), np.sin(ang))
+        for a in trig:
+            a.flags.writeable = False
+        if len(_TRIG) >= 16:  # a handful of lasers at most; never grows without bound
+            _TRIG.clear()
+        _TRIG[key] = trig
+    return trig
+
+
+def _points(r: np.ndarray, cos: np.ndarray, sin: np.ndarray, range_min: float, hi: float, mx: float, my: float,
+            mc: float, ms: float) -> np.ndarray:
+    """:meth:`Scan.points_base` in one pass: the returns in ``[range_min, hi]`` at their beams' ``cos``, ``sin``
+    (laser frame), then the mount ``(mx, my)`` with ``(cos, sin)`` of its yaw ``(mc, ms)`` (Pose2D.to_parent's
+    operations, in its order)."""
+    n = r.shape[0]
+    out = np.empty((n, 2))
+    k = 0
+    for j in range(n):
+        v = r[j]
+        if np.isfinite(v) and v >= range_min and v <= hi:
+            px = v * cos[j]
+            py = v * sin[j]
+            out[k, 0] = mx + mc * px - ms * py
+            out[k, 1] = my + ms * px + mc * py
+            k += 1
+    return out[:k]
+
+
+_points_kernel = numba.njit(cache=True, nogil=True)(_points) if numba is not None else None
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Optional, Tuple
 
 import numpy as np
+
+try:  # the kernels below run as plain Python without it (slowly)
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
 
 from lics.safety import SafetyConfig, time_to_collision
 from lics.types import Scan, wrap_angle
@@ -42,7 +47,9 @@ class BlindSideMemory:
         self.reset()
 
     def reset(self) -> None:
-        self._cells: Dict[int, float] = {}  # odom grid cell of a return (packed key) -> when last seen
+        # the odom grid cells of returns (packed keys, sorted, unique) and when each was seen last
+        self._codes = np.zeros(0, dtype=np.int64)
+        self._stamps = np.zeros(0)
         self._stores = 0
         self._recall: Optional[Tuple[np.ndarray, np.ndarray]] = None  # cached cell centres and stamps
         self.last_now = -math.inf  # the latest control step's time (recall keeps cells seen within memory_time)
@@ -63,8 +70,7 @@ class BlindSideMemory:
         self._fov = (float(spec.mount.x), float(spec.mount.y), float(spec.angle_min + spec.mount.yaw),
                      float(spec.angle_max + spec.mount.yaw))
         reach = cfg.memory_radius + math.hypot(spec.mount.x, spec.mount.y)  # base_link radius -> laser range
-        pts = scan.points_base(max_range=reach)
-        self._near = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.memory_radius]
+        self._near = _within_kernel(scan.points_base(max_range=reach), float(cfg.memory_radius))
         xy = (float(pose.x), float(pose.y))
         yaw = float(pose.yaw)
         if self._stored is not None:  # a scan from (nearly) the same pose adds nothing
@@ -73,16 +79,17 @@ class BlindSideMemory:
             if math.hypot(xy[0] - sx, xy[1] - sy) < cfg.memory_step and turned < cfg.memory_turn:
                 return
         self._stored = (xy[0], xy[1], yaw)
-        cells = np.floor(pose.to_parent(self._with_hidden(self._near)) / cfg.memory_cell).astype(np.int64)
-        self._cells.update(dict.fromkeys(np.unique(_cell_codes(cells)).tolist(), now))  # the latest stamp
+        # the cells of the returns and their hidden points (see _with_hidden), odom; all stamped now
+        marked = _mark_kernel(np.ascontiguousarray(self._near), self._fov[0], self._fov[1], float(cfg.hidden_depth),
+                              xy[0], xy[1], math.cos(yaw), math.sin(yaw), float(cfg.memory_cell))
+        self._codes, self._stamps = _merge_kernel(marked, self._codes, self._stamps, float(now))
         self._stores += 1
         if self._stores % 20 == 0:  # prune now and then
-            codes, stamps = self._cell_arrays()
-            c = _cell_decode(codes)
+            c = _cell_decode(self._codes)
             far = (2.0 * cfg.memory_radius / cfg.memory_cell) ** 2
             cx, cy = xy[0] / cfg.memory_cell, xy[1] / cfg.memory_cell
-            keep = (now - stamps <= cfg.memory_time) & ((c[:, 0] - cx) ** 2 + (c[:, 1] - cy) ** 2 <= far)
-            self._cells = dict(zip(codes[keep].tolist(), stamps[keep].tolist()))
+            keep = (now - self._stamps <= cfg.memory_time) & ((c[:, 0] - cx) ** 2 + (c[:, 1] - cy) ** 2 <= far)
+            self._codes, self._stamps = self._codes[keep], self._stamps[keep]
         self._recall = None
 
     def _with_hidden(self, pts: np.ndarray) -> np.ndarray:
@@ -93,11 +100,6 @@ class BlindSideMemory:
         ray /= np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)[:, None]
         depth = self.config.hidden_depth
         return np.concatenate([pts, pts + 0.5 * depth * ray, pts + depth * ray])
-
-    def _cell_arrays(self) -> Tuple[np.ndarray, np.ndarray]:
-        codes = np.fromiter(self._cells.keys(), dtype=np.int64, count=len(self._cells))
-        stamps = np.fromiter(self._cells.values(), dtype=np.float64, count=len(self._cells))
-        return codes, stamps
 
     def recalled(self, pose: Any) -> np.ndarray:
         """The returns within ``memory_radius`` that the laser does not see well from ``pose`` now, in base_link,
@@ -110,10 +112,9 @@ class BlindSideMemory:
         pts = self._with_hidden(self._near)
         bearing = np.arctan2(pts[:, 1] - my, pts[:, 0] - mx)
         pts = pts[(bearing < a_min + cfg.edge_angle) | (bearing > a_max - cfg.edge_angle)]
-        if self._cells:
+        if self._codes.size:
             if self._recall is None:
-                codes, stamps = self._cell_arrays()
-                self._recall = ((_cell_decode(codes).astype(np.float64) + 0.5) * cfg.memory_cell, stamps)
+                self._recall = ((_cell_decode(self._codes).astype(np.float64) + 0.5) * cfg.memory_cell, self._stamps)
             centres, stamps = self._recall
             mem = pose.to_local(centres[stamps >= self.last_now - cfg.memory_time])
             bearing = np.arctan2(mem[:, 1] - my, mem[:, 0] - mx)
@@ -161,3 +162,101 @@ def _cell_decode(codes: np.ndarray) -> np.ndarray:
     return np.stack([codes // _CELL_SPAN - _CELL_BIAS, codes % _CELL_SPAN - _CELL_BIAS], 1)
 
 
+def _within(pts: np.ndarray, radius: float) -> np.ndarray:
+    """The rows of ``pts`` (n, 2) with ``np.hypot(x, y) <= radius``, in order.
+
+    ``x * x + y * y`` is within a few units in the last place of the square of the C library's ``hypot`` (which
+    is within one of the exact distance), so outside a relative band of 1e-9 around ``radius ** 2`` the square
+    decides the same way and ``hypot`` (about 20 ns a point) is called only inside the band (or for extreme
+    values, where the square may overflow or underflow)."""
+    n = pts.shape[0]
+    out = np.empty((n, 2))
+    r2 = radius * radius
+    sane = 1e-100 < radius < 1e100
+    lo, hi = r2 * (1.0 - 1e-9), r2 * (1.0 + 1e-9)
+    k = 0
+    for j in range(n):
+        x, y = pts[j, 0], pts[j, 1]
+        d2 = x * x + y * y
+        if sane and d2 < lo:
+            inside = True
+        elif sane and hi < d2 < np.inf:
+            inside = False
+        else:
+            inside = np.hypot(x, y) <= radius
+        if inside:
+            out[k, 0] = x
+            out[k, 1] = y
+            k += 1
+    return out[:k]
+
+
+def _mark(near: np.ndarray, mx: float, my: float, depth: float, x: float, y: float, c: float, s: float,
+          cell: float) -> np.ndarray:
+    """The keys (:func:`_cell_codes`) of the odom cells of ``near`` (base_link) and of their hidden points
+    (:meth:`BlindSideMemory._with_hidden`: ``depth`` / 2 and ``depth`` on along the ray from the laser at
+    ``(mx, my)``), seen from the pose ``(x, y)`` with ``(cos, sin)`` of its yaw ``(c, s)``: unsorted, and a key
+    repeats (neighbouring beams share a cell: a run of one key is written once).
+
+    The float operations are numpy's in ``_with_hidden``, ``Pose2D.to_parent`` and the floor division by
+    ``cell``, element by element and in their order, so the cells are the same to the bit."""
+    n = near.shape[0]
+    out = np.empty(3 * n, dtype=np.int64)  # the three kinds of point in thirds, each written from its start
+    count = np.zeros(3, dtype=np.int64)
+    last = np.full(3, -1, dtype=np.int64)
+    half = 0.5 * depth
+    for j in range(n):
+        px, py = near[j, 0], near[j, 1]
+        rx, ry = px - mx, py - my
+        norm = np.hypot(rx, ry)
+        if not norm >= 1e-9:  # np.maximum(norm, 1e-9)
+            norm = 1e-9
+        ux, uy = rx / norm, ry / norm
+        for k in range(3):  # the return, then its points depth / 2 and depth behind it
+            if k == 0:
+                qx, qy = px, py
+            elif k == 1:
+                qx, qy = px + half * ux, py + half * uy
+            else:
+                qx, qy = px + depth * ux, py + depth * uy
+            ix = np.int64(np.floor((x + c * qx - s * qy) / cell))
+            iy = np.int64(np.floor((y + s * qx + c * qy) / cell))
+            key = (ix + _CELL_BIAS) * _CELL_SPAN + (iy + _CELL_BIAS)
+            if key != last[k]:
+                out[k * n + count[k]] = key
+                count[k] += 1
+                last[k] = key
+    return np.concatenate((out[:count[0]], out[n:n + count[1]], out[2 * n:2 * n + count[2]]))
+
+
+def _merge(marked: np.ndarray, codes: np.ndarray, stamps: np.ndarray, now: float) -> Tuple[np.ndarray, np.ndarray]:
+    """The sorted unique keys ``codes`` with their ``stamps``, and the keys ``marked`` (any order, repeats) stamped
+    ``now``: the merged sorted unique keys and stamps (a key in both takes ``now``)."""
+    new = np.sort(marked)
+    n_old, n_new = codes.shape[0], new.shape[0]
+    out_c = np.empty(n_old + n_new, dtype=np.int64)
+    out_s = np.empty(n_old + n_new)
+    i = j = k = 0
+    while i < n_old or j < n_new:
+        if j < n_new and (i >= n_old or new[j] <= codes[i]):
+            key = new[j]
+            while j < n_new and new[j] == key:
+                j += 1
+            if i < n_old and codes[i] == key:
+                i += 1
+            out_c[k] = key
+            out_s[k] = now
+        else:
+            out_c[k] = codes[i]
+            out_s[k] = stamps[i]
+            i += 1
+        k += 1
+    return out_c[:k], out_s[:k]
+
+
+if numba is not None:
+    _within_kernel = numba.njit(cache=True, nogil=True)(_within)
+    _mark_kernel = numba.njit(cache=True, nogil=True)(_mark)
+    _merge_kernel = numba.njit(cache=True, nogil=True)(_merge)
+else:  # pragma: no cover
+    _within_kernel, _mark_kernel, _merge_kernel = _within, _mark, _merge
