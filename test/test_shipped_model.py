@@ -26,6 +26,21 @@ def test_shipped_artifact_records_its_config():
     assert (desc.max_v, desc.max_w) == (2.0, 3.14)
 
 
+@pytest.mark.parametrize("name", ["lics", "lics_sigma0"])
+def test_shipped_transformers_run_their_contrib_operator_graph_here(name):
+    """The shipped Transformers' ONNX graphs use onnxruntime's contrib operators (Attention,
+    SkipLayerNormalization): they load and reproduce eager torch's probe outputs under this onnxruntime (the Python
+    3.8 job runs this at the run-time floor, onnxruntime 1.19.2)."""
+    from lics.inference.artifact import artifact_paths, check_probes, read_manifest
+
+    model = MODEL.parent / (name + ".pt")
+    man = read_manifest(artifact_paths(str(model))[2])
+    assert man["onnx"]["graph"] == "batch1-contrib" and man["onnx"]["batch"] == "1"
+    _, runner = load_runtime_model(str(model), expect_arch="transformer")
+    assert runner.batch1
+    assert check_probes(runner, man, name) < 1e-5
+
+
 def test_shipped_model_reaches_the_goal_in_an_open_world():
     policy = make_policy("lics", max_v=1.4, max_w=3.14, model=str(MODEL))
     assert policy.name == "lics"

@@ -41,6 +41,7 @@ __all__ = [
     "export_runtime",
     "export_torchscript",
     "make_runner",
+    "runtime_graphs",
     "time_runner",
 ]
 
@@ -166,18 +167,53 @@ def export_onnx(model: nn.Module, beams: int, path: Optional[str] = None, dynami
             )
     except Exception as exc:  # the exporter raises many types
         raise ExportError("ONNX export failed: %s" % exc) from exc
-    data = bio.getvalue()
-    if metadata:
-        import onnx
-
-        proto = onnx.load_from_string(data)
-        for k, v in metadata.items():
-            entry = proto.metadata_props.add()
-            entry.key, entry.value = str(k), str(v)
-        data = proto.SerializeToString()
+    data = _with_metadata(bio.getvalue(), metadata)
     if path:
         atomic_write_bytes(path, data)
     return data
+
+
+def _with_metadata(data: bytes, metadata: Optional[Dict[str, str]]) -> bytes:
+    """ONNX bytes with ``metadata`` added to the model's ``metadata_props``."""
+    if not metadata:
+        return data
+    import onnx
+
+    try:
+        proto = onnx.load_from_string(data)
+    except Exception as exc:  # protobuf's DecodeError and others
+        raise ExportError("not an ONNX graph (%s)" % exc) from None
+    for k, v in metadata.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = str(k), str(v)
+    return proto.SerializeToString()
+
+
+def runtime_graphs(model: nn.Module, beams: int, dynamic_batch: bool = False) -> List[Tuple[str, Callable[[], bytes]]]:
+    """The ONNX graphs the run time may use for ``model``, fastest first: ``(kind, build)`` with ``build()`` giving
+    the serialised graph (raising :class:`ExportError` when it cannot be built).
+
+    Kinds: ``batch1-contrib`` (a pre-norm Transformer written with onnxruntime's contrib operators,
+    :mod:`lics.learning.onnx_graph`), ``batch1`` (the traced :class:`Batch1Transformer`) and ``dynamic`` (the
+    network traced as it is, with a free batch: the MLP, RNN and LSTM, or any network with ``dynamic_batch``).
+    A caller keeps the first whose outputs agree with eager torch and falls back to the next.
+    """
+    if dynamic_batch:
+        return [("dynamic", lambda: export_onnx(model.eval(), beams, dynamic_batch=True))]
+    from lics.learning import onnx_graph
+
+    graph, batch1 = inference_graph(model)
+    traced = ("batch1" if batch1 else "dynamic", lambda: export_onnx(graph, beams, dynamic_batch=not batch1))
+    if not onnx_graph.supports(model):
+        return [traced]
+
+    def contrib() -> bytes:
+        try:
+            return onnx_graph.build(model)
+        except (ImportError, ValueError, AttributeError) as exc:
+            raise ExportError("the contrib-operator graph cannot be written: %s" % exc) from exc
+
+    return [("batch1-contrib", contrib), traced]
 
 
 def export_torchscript(model: nn.Module, beams: int, path: Optional[str] = None) -> torch.jit.ScriptModule:
@@ -247,11 +283,22 @@ class OnnxRunner(RuntimeOnnxRunner):
 
     def __init__(self, model: Optional[nn.Module], beams: int, onnx_bytes: Optional[bytes] = None,
                  threads: int = 1) -> None:
+        self.graph = "given"
         if onnx_bytes is None:
             if model is None:
                 raise ExportError("OnnxRunner needs a model or ONNX bytes")
-            graph, batch1 = inference_graph(model)
-            onnx_bytes = export_onnx(graph, beams, dynamic_batch=not batch1)
+            graphs = runtime_graphs(model, beams)
+            for i, (kind, build) in enumerate(graphs):
+                try:
+                    super().__init__(build(), threads=threads)
+                    if i + 1 < len(graphs):  # a faster graph must agree with the network, else the next one
+                        _verify(self, model, beams)
+                    self.graph = kind
+                    return
+                except (ExportError, RunnerError) as exc:
+                    if i + 1 == len(graphs):
+                        raise ExportError(str(exc)) from None
+                    log.warning("ONNX graph %s unusable here (%s); using %s", kind, exc, graphs[i + 1][0])
         try:
             super().__init__(onnx_bytes, threads=threads)
         except RunnerError as exc:
@@ -344,8 +391,12 @@ def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_bat
             ``<onnx stem>.runtime.json``, and names its checkpoint by its path relative to the manifest).
         dynamic_batch: export the batched graph instead of the (faster) batch-1 graph.
 
+    The graph is the first of :func:`runtime_graphs` that builds and passes the probes (the contrib-operator graph
+    of a pre-norm Transformer; the traced batch-1 graph when onnxruntime here cannot run it); the manifest and the
+    ONNX metadata say which (``onnx.graph``).
+
     Returns:
-        A summary: the written paths, the graph's batch, the probes' largest difference from eager torch.
+        A summary: the written paths, the graph's batch and kind, the probes' largest difference from eager torch.
 
     Raises:
         CheckpointError: the checkpoint cannot be loaded (missing, tampered, non-finite weights).
@@ -368,39 +419,45 @@ def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_bat
     beams = ck.config.beams
     onnx_path = onnx_path or artifact_paths(checkpoint)[1]
     man_path = artifact_paths(onnx_path)[2]
-    graph, batch1 = (ck.model, False) if dynamic_batch else inference_graph(ck.model)
-    batch = "1" if batch1 else "dynamic"
     spec = {"beams": int(beams), "laser_clip": float(ck.input_spec.laser_clip),
             "lookahead": float(ck.input_spec.lookahead)}
-    data = export_onnx(graph, beams, dynamic_batch=not batch1, metadata={
-        "lics_checkpoint_digest": ck.digest, "arch": ck.config.arch, "batch": batch,
-        "max_v": repr(ck.max_v), "max_w": repr(ck.max_w), "beams": str(beams),
-        "laser_clip": repr(spec["laser_clip"]), "lookahead": repr(spec["lookahead"]),
-    })
     scan, goal = probe_inputs(beams, PROBE_COUNT)
     with torch.inference_mode():
         expected = ck.model.eval()(torch.from_numpy(scan), torch.from_numpy(goal)).numpy().astype(np.float64)
     if not np.all(np.isfinite(expected)):
         raise ExportError("%s: eager torch gives non-finite outputs on the probe inputs; not exporting" % checkpoint)
-    manifest = {
-        "format": MANIFEST_FORMAT,
-        "format_version": MANIFEST_VERSION,
-        "arch": ck.config.arch,
-        "input_spec": spec,
-        "action_scale": {"max_v": float(ck.max_v), "max_w": float(ck.max_w)},
-        "onnx": {"file": os.path.basename(onnx_path), "sha256": hashlib.sha256(data).hexdigest(), "batch": batch,
-                 "opset": ONNX_OPSET},
-        "checkpoint": {"file": os.path.relpath(os.path.abspath(checkpoint), os.path.dirname(os.path.abspath(man_path))),
-                       "sha256": file_sha256(checkpoint), "digest": ck.digest,
-                       "git_commit": ck.meta.get("git_commit"), "created": ck.meta.get("created"),
-                       "lics_version": ck.meta.get("lics_version")},
-        "probes": {"count": PROBE_COUNT, "atol": PROBE_ATOL, "outputs": [[float(a) for a in row] for row in expected],
-                   "inputs": "lics.inference.artifact.probe_inputs(beams, count)"},
-    }
-    try:
-        err = check_probes(OnnxRunner(None, beams, onnx_bytes=data), manifest, onnx_path)
-    except ArtifactError as exc:
-        raise ExportError(str(exc)) from None
+    graphs = runtime_graphs(ck.model, beams, dynamic_batch=dynamic_batch)
+    for i, (kind, build) in enumerate(graphs):  # the fastest graph that onnxruntime runs as eager torch does
+        batch = "1" if kind.startswith("batch1") else "dynamic"
+        try:
+            data = _with_metadata(build(), {
+                "lics_checkpoint_digest": ck.digest, "arch": ck.config.arch, "batch": batch, "graph": kind,
+                "max_v": repr(ck.max_v), "max_w": repr(ck.max_w), "beams": str(beams),
+                "laser_clip": repr(spec["laser_clip"]), "lookahead": repr(spec["lookahead"]),
+            })
+            manifest = {
+                "format": MANIFEST_FORMAT,
+                "format_version": MANIFEST_VERSION,
+                "arch": ck.config.arch,
+                "input_spec": spec,
+                "action_scale": {"max_v": float(ck.max_v), "max_w": float(ck.max_w)},
+                "onnx": {"file": os.path.basename(onnx_path), "sha256": hashlib.sha256(data).hexdigest(),
+                         "batch": batch, "graph": kind, "opset": ONNX_OPSET},
+                "checkpoint": {"file": os.path.relpath(os.path.abspath(checkpoint),
+                                                       os.path.dirname(os.path.abspath(man_path))),
+                               "sha256": file_sha256(checkpoint), "digest": ck.digest,
+                               "git_commit": ck.meta.get("git_commit"), "created": ck.meta.get("created"),
+                               "lics_version": ck.meta.get("lics_version")},
+                "probes": {"count": PROBE_COUNT, "atol": PROBE_ATOL,
+                           "outputs": [[float(a) for a in row] for row in expected],
+                           "inputs": "lics.inference.artifact.probe_inputs(beams, count)"},
+            }
+            err = check_probes(OnnxRunner(None, beams, onnx_bytes=data), manifest, onnx_path)
+            break
+        except (ArtifactError, ExportError) as exc:
+            if i + 1 == len(graphs):
+                raise ExportError(str(exc)) from None
+            log.warning("%s: ONNX graph %s not usable (%s); exporting %s", checkpoint, kind, exc, graphs[i + 1][0])
     atomic_write_bytes(onnx_path, data)
     atomic_write_text(man_path, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    return {"onnx": onnx_path, "manifest": man_path, "batch": batch, "probe_max_abs_error": err}
+    return {"onnx": onnx_path, "manifest": man_path, "batch": batch, "graph": kind, "probe_max_abs_error": err}

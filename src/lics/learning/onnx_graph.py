@@ -1,0 +1,207 @@
+"""The batch-1 LiCS Transformer written directly as an ONNX graph, with onnxruntime's contrib operators.
+
+:class:`lics.learning.export.Batch1Transformer` lets torch's exporter trace the network; the graph here is
+built node by node from the same weights instead, for one sample on a CPU where onnxruntime's per-operator
+costs add up (measured with onnxruntime 1.19.2 and 1.32 on one thread):
+
+- each encoder self-attention is one ``com.microsoft.Attention`` node (the q/k/v projection, the 4 heads, the
+  softmax and the weighted sum in one kernel) instead of a Gemm, a Reshape / Transpose / Split chain, two
+  matrix products, a softmax and the way back (about 13 µs less per layer);
+- in the decoder (one token) each residual sum and the LayerNorm after it are one
+  ``com.microsoft.SkipLayerNormalization`` (which also adds the bias of the projection before it and passes the
+  sum on to the next residual); in the encoder (36 tokens) they stay an Add and a LayerNormalization, because
+  onnxruntime 1.32's SkipLayerNormalization costs about 0.2 µs a token (1.19.2's is faster than the two nodes,
+  1.32's slower: the split is the one that is faster under both);
+- the decoder's single query attends with plain matrix products (``com.microsoft.MultiHeadAttention`` is
+  slower for one query), and the keys and values of all decoder layers come from one matrix product of the
+  encoder memory, as in the traced graph;
+- the stream is 2-D ``(tokens, d_model)``, so every linear layer is one Gemm (onnxruntime fuses the FFN's
+  ReLU into it) and the only reshapes are the ones around the attention nodes.
+
+Folded constants (the 1 / laser_clip of the input into the patch embedding, the positional embedding into its
+bias, the attention scale into the decoder queries) change results only by float rounding; the export checks
+the graph against eager torch on the manifest's probes (:func:`lics.learning.export.export_runtime`).
+
+Only the pre-norm Transformer has this form (:func:`supports`); other networks are exported by tracing.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Optional
+
+import numpy as np
+from torch import nn
+
+__all__ = ["CONTRIB_DOMAIN", "build", "supports"]
+
+CONTRIB_DOMAIN = "com.microsoft"
+OPSET = 17
+
+
+def supports(model: nn.Module) -> bool:
+    """Whether ``model`` is a network this builder writes (a pre-norm :class:`LicsTransformer`)."""
+    cfg = getattr(model, "cfg", None)
+    return (cfg is not None and cfg.arch == "transformer" and bool(cfg.norm_first) and cfg.enc_layers >= 1
+            and hasattr(model, "encoder") and hasattr(model, "decoder"))
+
+
+class _Graph:
+    """Nodes and float32 initializers of the graph being written."""
+
+    def __init__(self) -> None:
+        from onnx import helper, numpy_helper
+
+        self.helper, self.numpy_helper = helper, numpy_helper
+        self.nodes: List[object] = []
+        self.inits: List[object] = []
+        self._names: Dict[str, int] = {}
+
+    def const(self, name: str, value: object, dtype: object = np.float32) -> str:
+        arr = np.ascontiguousarray(np.asarray(value, dtype=dtype))
+        self.inits.append(self.numpy_helper.from_array(arr, name))
+        return name
+
+    def weight(self, name: str, tensor: object) -> str:
+        return self.const(name, tensor.detach().cpu().double().numpy())
+
+    def node(self, op: str, inputs: List[str], outputs: List[str], domain: str = "", **attrs: object) -> str:
+        k = self._names.get(op, 0)
+        self._names[op] = k + 1
+        self.nodes.append(self.helper.make_node(op, inputs, outputs, name="%s_%d" % (op, k), domain=domain, **attrs))
+        return outputs[0]
+
+    def linear(self, x: str, layer: nn.Linear, name: str, bias: bool = True, out: Optional[str] = None) -> str:
+        """``x (m, in) @ W.T (+ b)``: one Gemm (output ``out``, default ``name``)."""
+        ins = [x, self.weight(name + ".w", layer.weight)]
+        if bias:
+            ins.append(self.weight(name + ".b", layer.bias))
+        return self.node("Gemm", ins, [out or name], transB=1)
+
+    def layer_norm(self, x: str, norm: nn.LayerNorm, name: str) -> str:
+        return self.node("LayerNormalization", [x, self.weight(name + ".g", norm.weight),
+                                                self.weight(name + ".beta", norm.bias)],
+                         [name], axis=-1, epsilon=float(norm.eps))
+
+    def residual_block(self, att: str, x: str, blk: nn.Module, nxt: nn.LayerNorm, pre: str, out: str,
+                       last: bool, fused: bool) -> List[str]:
+        """The rest of a pre-norm block after its attention heads ``att`` (concatenated, before the output
+        projection) on the residual stream ``x``: ``x1 = x + out(att)``, ``x2 = x1 + FFN(norm2(x1))``; returns
+        ``[nxt(x2), x2]`` (``[nxt(x2)]`` for the ``last`` block, whose sum nothing reads).
+
+        ``fused``: each residual sum and the LayerNorm after it are one SkipLayerNormalization (which adds the
+        bias too); else an Add and a LayerNormalization (onnxruntime 1.32's SkipLayerNormalization costs about
+        0.2 µs a token, more than the two nodes on the encoder's 36; 1.19's less)."""
+        a = self.linear(att, blk.attn.out, pre + "out", bias=not fused)
+        if fused:
+            h2, _, _, x1 = self.skip_norm(a, x, self.weight(pre + "out.b", blk.attn.out.bias), blk.norm2, pre + "norm2")
+        else:
+            x1 = self.node("Add", [x, a], [pre + "sum1"])
+            h2 = self.layer_norm(x1, blk.norm2, pre + "norm2")
+        f = self.node("Relu", [self.linear(h2, blk.ff.fc1, pre + "fc1")], [pre + "fc1.relu"])
+        f = self.linear(f, blk.ff.fc2, pre + "fc2", bias=not fused)
+        if fused:
+            outs = self.skip_norm(f, x1, self.weight(pre + "fc2.b", blk.ff.fc2.bias), nxt, out, keep_sum=not last)
+            return [outs[0], outs[-1]] if not last else [outs[0]]
+        x2 = self.node("Add", [x1, f], [pre + "sum2"])
+        return [self.layer_norm(x2, nxt, out)] + ([] if last else [x2])
+
+    def skip_norm(self, x: str, skip: str, bias: Optional[str], norm: nn.LayerNorm, name: str,
+                  keep_sum: bool = True) -> List[str]:
+        """``norm(x + skip + bias)`` and (``keep_sum``) the sum itself: one SkipLayerNormalization."""
+        ins = [x, skip, self.weight(name + ".g", norm.weight), self.weight(name + ".beta", norm.bias)]
+        if bias is not None:
+            ins.append(bias)
+        outs = [name] + (["", "", name + ".sum"] if keep_sum else [])
+        self.node("SkipLayerNormalization", ins, outs, domain=CONTRIB_DOMAIN, epsilon=float(norm.eps))
+        return outs
+
+
+def build(model: nn.Module) -> bytes:
+    """The serialised batch-1 ONNX graph of a pre-norm LiCS Transformer (inputs ``scan`` (1, H), ``goal``
+    (1, 2); output ``action`` (1, 2)).
+
+    Raises:
+        ValueError: a network :func:`supports` says no to.
+    """
+    from onnx import TensorProto, helper
+
+    if not supports(model):
+        raise ValueError("the contrib-operator graph is written for a pre-norm LiCS Transformer only")
+    model = model.eval()
+    cfg = model.cfg
+    n, p, d, h = cfg.patches, cfg.patch_size, cfg.d_model, cfg.heads
+    hd = d // h
+    clip = float(cfg.laser_clip)
+    g = _Graph()
+    i64 = np.int64
+
+    # patch embedding: clip, (N, D) patches, one Gemm (1 / clip folded into the weights, pos into the bias)
+    x = g.node("Clip", ["scan", g.const("zero", 0.0), g.const("laser_clip", clip)], ["clipped"])
+    x = g.node("Reshape", [x, g.const("patch_shape", [n, p], i64)], ["patches"])
+    w = model.embed.weight.detach().double().numpy() * (1.0 / clip)
+    b = (model.embed.bias + model.pos[0]).detach().double().numpy()  # (N, d): the bias broadcasts per patch
+    x = g.node("Gemm", [x, g.const("embed.w", w), g.const("embed.b", b)], ["embedded"], transB=1)
+
+    tokens3 = g.const("tokens3", [1, n, d], i64)
+    tokens2 = g.const("tokens2", [n, d], i64)
+    blocks = list(model.encoder)
+    hx = g.layer_norm(x, blocks[0].norm1, "enc0.h")
+    for i, blk in enumerate(blocks):
+        pre = "enc%d." % i
+        # self-attention: one Attention node on (1, N, d); its packed [q | k | v] weight is the qkv layer's
+        a = g.node("Reshape", [hx, tokens3], [pre + "h3"])
+        a = g.node("Attention", [a, g.const(pre + "qkv.w", blk.attn.qkv.weight.detach().double().numpy().T),
+                                 g.weight(pre + "qkv.b", blk.attn.qkv.bias)], [pre + "att3"],
+                   domain=CONTRIB_DOMAIN, num_heads=h)
+        a = g.node("Reshape", [a, tokens2], [pre + "att"])
+        last = i + 1 == len(blocks)
+        outs = g.residual_block(a, x, blk, model.enc_norm if last else blocks[i + 1].norm1, pre,
+                                "memory" if last else "enc%d.h" % (i + 1), last, fused=False)
+        hx, x = outs[0], outs[-1]
+    memory = hx  # (N, d) = enc_norm(x)
+
+    # decoder keys and values of every layer from one product with the memory: (N, 2L d) -> 2L x (h, N, hd)
+    dec = list(model.decoder)
+    kv = g.node("Gemm", [memory, g.const("kv.w", np.concatenate([blk.attn.kv.weight.detach().double().numpy()
+                                                                  for blk in dec], 0)),
+                         g.const("kv.b", np.concatenate([blk.attn.kv.bias.detach().double().numpy() for blk in dec]))],
+                ["kv"], transB=1)
+    kv = g.node("Reshape", [kv, g.const("kv_shape", [n, 2 * len(dec), h, hd], i64)], ["kv.4d"])
+    kv = g.node("Transpose", [kv], ["kv_heads"], perm=[1, 2, 0, 3])  # (2L, h, N, hd)
+    kvs = ["kv.%d" % j for j in range(2 * len(dec))]
+    g.node("Split", [kv, g.const("kv_split", [1] * (2 * len(dec)), i64)], kvs, axis=0)
+
+    scale = 1.0 / math.sqrt(hd)
+    q = g.linear("goal", model.goal_embed, "goal_embed")  # (1, d)
+    hq = g.layer_norm(q, dec[0].norm1, "dec0.h")
+    heads = g.const("query_heads", [1, h, 1, hd], i64)
+    flat = g.const("query_flat", [1, d], i64)
+    for i, blk in enumerate(dec):
+        pre = "dec%d." % i
+        qw = blk.attn.q.weight.detach().double().numpy() * scale
+        qb = blk.attn.q.bias.detach().double().numpy() * scale
+        qq = g.node("Gemm", [hq, g.const(pre + "q.w", qw), g.const(pre + "q.b", qb)], [pre + "q"], transB=1)
+        qq = g.node("Reshape", [qq, heads], [pre + "q4"])  # (1, h, 1, hd)
+        kt = g.node("Transpose", [kvs[2 * i]], [pre + "kt"], perm=[0, 1, 3, 2])  # (1, h, hd, N)
+        s = g.node("MatMul", [qq, kt], [pre + "scores"])
+        s = g.node("Softmax", [s], [pre + "att.p"], axis=-1)
+        a = g.node("MatMul", [s, kvs[2 * i + 1]], [pre + "att4"])  # (1, h, 1, hd)
+        a = g.node("Reshape", [a, flat], [pre + "att"])
+        last = i + 1 == len(dec)
+        outs = g.residual_block(a, q, blk, model.dec_norm if last else dec[i + 1].norm1, pre,
+                                "dec.out" if last else "dec%d.h" % (i + 1), last, fused=True)
+        hq, q = outs[0], outs[-1]
+    g.linear(hq, model.head, "head", out="action")
+
+    graph = helper.make_graph(
+        g.nodes, "lics_batch1_contrib",
+        [helper.make_tensor_value_info("scan", TensorProto.FLOAT, [1, cfg.beams]),
+         helper.make_tensor_value_info("goal", TensorProto.FLOAT, [1, 2])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, [1, 2])],
+        initializer=g.inits,
+    )
+    proto = helper.make_model(graph, producer_name="lics", opset_imports=[
+        helper.make_opsetid("", OPSET), helper.make_opsetid(CONTRIB_DOMAIN, 1)])
+    proto.ir_version = 8  # what onnxruntime 1.19.2 (the run-time floor) reads
+    return proto.SerializeToString()
