@@ -186,3 +186,25 @@ def test_within_radius_is_numpys_hypot_filter():
         if hasattr(blind._within_kernel, "py_func"):
             assert blind._within_kernel.py_func(pts[::7].copy(), radius).tobytes() == \
                 pts[::7][np.hypot(pts[::7, 0], pts[::7, 1]) <= radius].tobytes()
+
+
+def test_warm_kernels_load_every_specialisation_a_control_step_calls():
+    """After lics.runtime.warm.warm_kernels (LicsPolicy and lics_node call it when built), closed-loop steps of
+    the shipped policy compile or load no further kernel specialisation (a strided array or another dtype would,
+    at a control step's cost of seconds)."""
+    from lics import geometry, types
+    from lics.barn import TrialConfig, run_trial
+    from lics.planning.base import make_planner
+    from lics.policies import make_policy
+    from lics.runtime.warm import warm_kernels
+
+    kernels = [geometry._lookahead_kernel, types._points_kernel, blind._within_kernel, blind._mark_kernel,
+               blind._merge_kernel]
+    if not all(hasattr(k, "signatures") for k in kernels):
+        pytest.skip("numba is not installed")
+    warm_kernels()
+    warmed = [list(k.signatures) for k in kernels]
+    assert all(warmed)
+    policy = make_policy("lics", max_v=1.4, max_w=3.14)
+    run_trial(generate_world(12), policy, make_planner("astar"), TrialConfig(max_v=1.4, seed=12, timeout=5.0))
+    assert [list(k.signatures) for k in kernels] == warmed

@@ -130,8 +130,8 @@ class Scan:
         if _points_kernel is not None and r.ndim == 1 and r.shape[0] == spec.beams:
             cos, sin = _beam_trig(spec)
             m = spec.mount
-            return _points_kernel(r, cos, sin, float(spec.range_min), float(hi), float(m.x), float(m.y),
-                                  math.cos(m.yaw), math.sin(m.yaw))
+            return _points_kernel(np.ascontiguousarray(r), cos, sin, float(spec.range_min), float(hi), float(m.x),
+                                  float(m.y), math.cos(m.yaw), math.sin(m.yaw))
         ok = np.isfinite(r) & (r >= spec.range_min) & (r <= hi)
         ang = spec.angles()[ok]
         pts = np.stack([r[ok] * np.cos(ang), r[ok] * np.sin(ang)], axis=1)

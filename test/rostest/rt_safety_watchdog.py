@@ -71,8 +71,10 @@ class SafetyWatchdogTest(unittest.TestCase):
         cases = [(0.8, 1.0, 0.0), (0.5, 1.0, 0.0), (0.5, 1.0, 0.8), (0.4, 1.0, 0.0), (0.3, 1.0, 0.0), (0.3, 1.0, 0.8)]
         for rng, v, w in cases:
             scan = make_scan(rng)
-            out = self._drive(scan, v, w)
+            # the reference first: computed between the drive and the reads below, its first call (numba loading
+            # Scan.points_base's kernel) could outlast the watchdog's timeout and read the watchdog's verdict
             expect = reference.check(scan_from_msg(scan, Pose2D(0.055, 0.0, 0.0)).points_base(5.0), v, w)
+            out = self._drive(scan, v, w)
             seen.add(expect.verdict)
             self.assertAlmostEqual(out.linear.x, expect.v, delta=1e-4, msg="wall at %.2f m: %s" % (rng, expect))
             self.assertAlmostEqual(out.angular.z, expect.w, delta=1e-4, msg="wall at %.2f m: %s" % (rng, expect))

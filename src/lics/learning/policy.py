@@ -110,6 +110,9 @@ class LicsPolicy:
             self.chain_name = "shipped" if (escape and recovery and guided_recovery) else "custom"
         self.layers = build_layers(self.chain, background_replan=bool(background_replan))
         self.guide_plan: Optional[np.ndarray] = None
+        from lics.runtime.warm import warm_kernels
+
+        warm_kernels()  # the first act() does not wait for numba
 
     @property
     def escape(self) -> Optional[Any]:

@@ -26,6 +26,7 @@ import numpy as np
 from lics.geometry import LocalGoal, classify_ranges, fill_invalid, local_goal, resample_ranges
 from lics.input_checks import OdometryJumpDetector, stamp_problem
 from lics.policies import Policy, make_policy
+from lics.runtime.warm import warm_kernels
 from lics.safety import BlindScanMonitor
 from lics.types import BARN_SCAN, STOP, Action, Observation, Path, Pose2D, Scan, ScanSpec
 
@@ -283,6 +284,7 @@ class LicsController:
         max_speed = config.odom_jump_speed or 1.5 * config.max_v + 0.5
         max_turn = config.odom_jump_turn_rate or 1.5 * config.max_w + 1.0
         self.jumps = OdometryJumpDetector(max_speed, max_turn)
+        warm_kernels()  # the local goal of every step is a numba kernel: loaded now, not on the first scan
 
     # -- inputs --------------------------------------------------------------------------------------------
     def set_scan(self, scan: Optional[Scan], now: float, problem: str = "", message: str = "") -> None:

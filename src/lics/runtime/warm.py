@@ -1,0 +1,35 @@
+"""Loading the numba kernels of a control step before the first control step needs them.
+
+The local goal (:func:`lics.geometry.local_goal`), the scan's points (:meth:`lics.types.Scan.points_base`) and
+the blind-side memory's cells (:mod:`lics.runtime.blind`) are numba kernels: their first call in a process loads
+them from numba's cache (about 0.15 s together) or, on the first run after an install, compiles them (seconds).
+:func:`warm_kernels` makes that first call on a throwaway input, so ``lics_node`` answers its first scan within
+a control period and ``LicsPolicy``'s first ``act()`` does not wait; nothing it computes is kept.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+__all__ = ["warm_kernels"]
+
+_lock = threading.Lock()
+_warmed = False
+
+
+def warm_kernels() -> None:
+    """Calls each kernel of a control step once (once per process; later calls return at once)."""
+    global _warmed
+    with _lock:
+        if _warmed:
+            return
+        from lics.geometry import local_goal
+        from lics.runtime.blind import BlindSideMemory
+        from lics.runtime.recovery import StallConfig
+        from lics.types import Path, Pose2D, Scan
+
+        local_goal(Path(np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])), Pose2D(), 2.0)
+        BlindSideMemory(StallConfig()).remember(Scan(np.full(720, 1.0)), Pose2D(), 0.0)  # points, cells
+        _warmed = True
