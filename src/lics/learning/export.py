@@ -426,6 +426,19 @@ def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_bat
         expected = ck.model.eval()(torch.from_numpy(scan), torch.from_numpy(goal)).numpy().astype(np.float64)
     if not np.all(np.isfinite(expected)):
         raise ExportError("%s: eager torch gives non-finite outputs on the probe inputs; not exporting" % checkpoint)
+    manifest = {  # all but the graph's own entry ("onnx"), which the loop below fills in
+        "format": MANIFEST_FORMAT,
+        "format_version": MANIFEST_VERSION,
+        "arch": ck.config.arch,
+        "input_spec": spec,
+        "action_scale": {"max_v": float(ck.max_v), "max_w": float(ck.max_w)},
+        "checkpoint": {"file": os.path.relpath(os.path.abspath(checkpoint), os.path.dirname(os.path.abspath(man_path))),
+                       "sha256": file_sha256(checkpoint), "digest": ck.digest,
+                       "git_commit": ck.meta.get("git_commit"), "created": ck.meta.get("created"),
+                       "lics_version": ck.meta.get("lics_version")},
+        "probes": {"count": PROBE_COUNT, "atol": PROBE_ATOL, "outputs": [[float(a) for a in row] for row in expected],
+                   "inputs": "lics.inference.artifact.probe_inputs(beams, count)"},
+    }
     graphs = runtime_graphs(ck.model, beams, dynamic_batch=dynamic_batch)
     for i, (kind, build) in enumerate(graphs):  # the fastest graph that onnxruntime runs as eager torch does
         batch = "1" if kind.startswith("batch1") else "dynamic"
@@ -435,23 +448,8 @@ def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_bat
                 "max_v": repr(ck.max_v), "max_w": repr(ck.max_w), "beams": str(beams),
                 "laser_clip": repr(spec["laser_clip"]), "lookahead": repr(spec["lookahead"]),
             })
-            manifest = {
-                "format": MANIFEST_FORMAT,
-                "format_version": MANIFEST_VERSION,
-                "arch": ck.config.arch,
-                "input_spec": spec,
-                "action_scale": {"max_v": float(ck.max_v), "max_w": float(ck.max_w)},
-                "onnx": {"file": os.path.basename(onnx_path), "sha256": hashlib.sha256(data).hexdigest(),
-                         "batch": batch, "graph": kind, "opset": ONNX_OPSET},
-                "checkpoint": {"file": os.path.relpath(os.path.abspath(checkpoint),
-                                                       os.path.dirname(os.path.abspath(man_path))),
-                               "sha256": file_sha256(checkpoint), "digest": ck.digest,
-                               "git_commit": ck.meta.get("git_commit"), "created": ck.meta.get("created"),
-                               "lics_version": ck.meta.get("lics_version")},
-                "probes": {"count": PROBE_COUNT, "atol": PROBE_ATOL,
-                           "outputs": [[float(a) for a in row] for row in expected],
-                           "inputs": "lics.inference.artifact.probe_inputs(beams, count)"},
-            }
+            manifest["onnx"] = {"file": os.path.basename(onnx_path), "sha256": hashlib.sha256(data).hexdigest(),
+                                "batch": batch, "graph": kind, "opset": ONNX_OPSET}
             err = check_probes(OnnxRunner(None, beams, onnx_bytes=data), manifest, onnx_path)
             break
         except (ArtifactError, ExportError) as exc:
