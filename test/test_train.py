@@ -98,6 +98,47 @@ def test_resumed_training_equals_uninterrupted(tmp_path):
         train(synthetic_dataset(200, worlds=3), str(tmp_path / "b" / "m.pt"), mc, cfg, progress=False, resume=True)
 
 
+def test_init_starts_from_a_checkpoint_and_refuses_another_network(tmp_path):
+    ds = synthetic_dataset(300, worlds=3)
+    mc = ModelConfig(d_model=16, ffn=32, enc_layers=1, dec_layers=1)
+    cfg = TrainConfig(epochs=2, batch=64, val_frac=0.34, threads=1)
+    base = str(tmp_path / "base.pt")
+    first = train(ds, base, mc, cfg, progress=False)
+    # a fine-tuning run with a tiny learning rate starts where the checkpoint is, not from a fresh initialisation
+    tiny = TrainConfig(epochs=1, batch=64, val_frac=0.34, threads=1, lr=1e-9, init=base)
+    tuned = train(ds, str(tmp_path / "tuned.pt"), mc, tiny, progress=False)
+    fresh = train(ds, str(tmp_path / "fresh.pt"), mc, TrainConfig(epochs=1, batch=64, val_frac=0.34, threads=1,
+                                                                  lr=1e-9), progress=False)
+    assert tuned["history"][0]["val_loss"] == pytest.approx(first["best_loss"], rel=1e-3)
+    assert fresh["history"][0]["val_loss"] > 1.5 * first["best_loss"]
+    a = load_checkpoint(base).model.state_dict()
+    b = load_checkpoint(str(tmp_path / "tuned.pt")).model.state_dict()
+    assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+    assert load_checkpoint(str(tmp_path / "tuned.pt")).meta["training"]["config"]["init"] == base
+    with pytest.raises(TrainError, match=r"another model config: ffn=32 \(the run: 64\)"):
+        train(ds, str(tmp_path / "other.pt"), ModelConfig(d_model=16, ffn=64, enc_layers=1, dec_layers=1), tiny,
+              progress=False)
+    with pytest.raises(TrainError, match="--init .*missing.pt"):
+        train(ds, str(tmp_path / "other.pt"), mc, TrainConfig(epochs=1, threads=1, init=str(tmp_path / "missing.pt")),
+              progress=False)
+
+
+def test_init_cli_takes_the_checkpoints_architecture(tmp_path, capsys):
+    ds = synthetic_dataset(200, worlds=2)
+    base = str(tmp_path / "base.pt")
+    train(ds, base, ModelConfig(d_model=16, ffn=32, enc_layers=1, dec_layers=1), TrainConfig(epochs=1, threads=1),
+          progress=False)
+    npz = str(tmp_path / "d.npz")
+    ds.save(npz)
+    out = str(tmp_path / "ft.pt")
+    assert main(["train", "--data", npz, "--init", base, "--epochs", "1", "--lr", "1e-4", "--out", out,
+                 "--threads", "1", "--no-progress"]) == 0
+    assert load_checkpoint(out).config.to_dict() == load_checkpoint(base).config.to_dict()
+    capsys.readouterr()
+    assert main(["train", "--data", npz, "--init", str(tmp_path / "nope.pt"), "--out", out, "--no-progress"]) == 2
+    assert "--init %s: no such checkpoint" % (tmp_path / "nope.pt") in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("arch", ["mlp", "lstm"])
 def test_ablations_train_the_same_way(arch, tmp_path):
     ds = synthetic_dataset(200, worlds=2)

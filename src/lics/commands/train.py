@@ -30,6 +30,7 @@ EXAMPLES = """
   lics train --data data/demos --arch transformer --epochs 30 --out models/lics.pt
   lics train --data data/demos_astar.npz --data data/demos_static.npz --arch lstm --out models/lstm.pt
   lics train --data data/demos --epochs 30 --out models/lics.pt --resume        # continue an interrupted run
+  lics train --data data/demos.npz --data data/dagger.npz --init models/lics.pt --lr 3e-4 --epochs 3 --out build/ft.pt
 """
 
 
@@ -50,6 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: all cores)")
     parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     parser.add_argument("--resume", action="store_true", help="continue from NAME.last.pt")
+    parser.add_argument("--init", default="", metavar="CHECKPOINT",
+                        help="start from this checkpoint's weights (fine-tuning, e.g. a DAgger round); its "
+                             "architecture is the run's unless --arch / --model-opt say otherwise")
     parser.add_argument("--model-opt", action="append", default=[], metavar="KEY=VALUE",
                         help="ModelConfig field (repeatable), e.g. d_model=64 dropout=0.1")
     parser.add_argument("--workers", type=int, default=1, help="bag reader processes")
@@ -129,13 +133,16 @@ def _run(args: argparse.Namespace, dctx: Any) -> int:
                 opts["mlp_hidden"] = tuple(int(x) for x in opts["mlp_hidden"].split("x"))
             except ValueError:
                 raise UserError("--model-opt mlp_hidden=%s: expected sizes like 256x128" % opts["mlp_hidden"]) from None
+        base = ModelConfig(arch=args.arch).to_dict()
+        if args.init:
+            base = _init_config(args.init, args.arch, base)
         try:
-            mc = ModelConfig.from_dict({**ModelConfig(arch=args.arch).to_dict(), **opts})
+            mc = ModelConfig.from_dict({**base, **opts})
         except TypeError as exc:  # a value of the wrong type, e.g. d_model=abc
             raise UserError("--model-opt %s: %s" % (" ".join(args.model_opt), exc)) from None
         tc = TrainConfig(epochs=args.epochs, batch=args.batch, lr=args.lr, weight_decay=args.weight_decay,
                          schedule=args.schedule, val_frac=args.val_frac, split_by=args.split_by, seed=args.seed,
-                         threads=args.threads, device=args.device).check()
+                         threads=args.threads, device=args.device, init=args.init).check()
         with distributed.main_rank_first(dctx):  # rank 0 reads the bags and writes the cache, the others read it
             parts = [load_dataset(d, reader_config(args), workers=max(1, args.workers), strict=args.strict,
                                   progress=progress) for d in args.data]
@@ -162,6 +169,21 @@ def _run(args: argparse.Namespace, dctx: Any) -> int:
     if dctx.is_main:
         print(json.dumps(summary, indent=1, sort_keys=True))
     return 0
+
+
+def _init_config(path: str, arch: str, default: dict) -> dict:
+    """The model config of the ``--init`` checkpoint (the run's architecture unless ``--arch`` names another)."""
+    from lics.learning.checkpoint import CheckpointError, load_checkpoint
+
+    if not os.path.isfile(path):
+        raise UserError("--init %s: no such checkpoint" % path)
+    try:
+        ck = load_checkpoint(path)
+    except CheckpointError as exc:
+        raise UserError("--init %s" % exc) from None
+    if ck.config.arch != arch and arch != "transformer":
+        raise UserError("--init %s is a %r network, --arch says %r" % (path, ck.config.arch, arch))
+    return ck.config.to_dict()
 
 
 def _warn_without_validation(ds, tc) -> None:

@@ -11,7 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
+import math
+
 import numpy as np
+
+try:  # the numpy form below runs without it
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
 
 from lics.geometry import clean_ranges, local_goal, resample_ranges
 from lics.types import Path, Pose2D
@@ -60,10 +67,30 @@ def scan_input(ranges: np.ndarray, range_min: float, range_max: float, spec: Inp
     r = np.asarray(ranges)
     if r.size == 0:
         raise FeatureError("empty scan (0 ranges); expected %d beams" % spec.beams)
+    if r.size == spec.beams and numba is not None:  # one pass, the same numbers as the numpy form below
+        return _scan_kernel(np.ascontiguousarray(r.reshape(-1), dtype=np.float64), float(range_min),
+                            float(range_max), float(spec.laser_clip))
     clean = clean_ranges(r, range_min, range_max, fill=spec.laser_clip)
     if clean.shape[0] != spec.beams:
         clean = resample_ranges(clean, spec.beams)
     return np.minimum(clean, spec.laser_clip).astype(np.float32)
+
+
+def _scan_kernel(r: np.ndarray, range_min: float, range_max: float, clip: float) -> np.ndarray:
+    """:func:`scan_input` of a scan that already has the model's beams, in one pass: a reading that is not
+    finite or lies outside ``[range_min, range_max]`` becomes ``clip``; the rest is clipped to ``clip``
+    (float64 arithmetic, then float32, as :func:`clean_ranges` and ``np.minimum`` do)."""
+    out = np.empty(r.shape[0], np.float32)
+    for i in range(r.shape[0]):
+        v = r[i]
+        if not math.isfinite(v) or v < range_min or v > range_max:
+            v = clip
+        out[i] = v if v < clip else clip
+    return out
+
+
+if numba is not None:
+    _scan_kernel = numba.njit(cache=True, nogil=True)(_scan_kernel)
 
 
 def model_input(

@@ -84,7 +84,7 @@ class _Graph:
                          [name], axis=-1, epsilon=float(norm.eps))
 
     def residual_block(self, att: str, x: str, blk: nn.Module, nxt: nn.LayerNorm, pre: str, out: str,
-                       last: bool, fused: bool) -> List[str]:
+                       last: bool, fused: bool, proj: Optional[tuple] = None) -> List[str]:
         """The rest of a pre-norm block after its attention heads ``att`` (concatenated, before the output
         projection) on the residual stream ``x``: ``x1 = x + out(att)``, ``x2 = x1 + FFN(norm2(x1))``; returns
         ``[nxt(x2), x2]`` (``[nxt(x2)]`` for the ``last`` block, whose sum nothing reads).
@@ -92,9 +92,15 @@ class _Graph:
         ``fused``: each residual sum and the LayerNorm after it are one SkipLayerNormalization (which adds the
         bias too); else an Add and a LayerNormalization (onnxruntime 1.32's SkipLayerNormalization costs about
         0.2 µs a token, more than the two nodes on the encoder's 36; 1.19's less)."""
-        a = self.linear(att, blk.attn.out, pre + "out", bias=not fused)
+        if proj is None:
+            a = self.linear(att, blk.attn.out, pre + "out", bias=not fused)
+        else:  # the output projection given as (weight (out, in), bias) arrays
+            a = self.node("Gemm", [att, self.const(pre + "out.w", proj[0])] +
+                          ([] if fused else [self.const(pre + "out.b", proj[1])]), [pre + "out"], transB=1)
         if fused:
-            h2, _, _, x1 = self.skip_norm(a, x, self.weight(pre + "out.b", blk.attn.out.bias), blk.norm2, pre + "norm2")
+            out_b = self.weight(pre + "out.b", blk.attn.out.bias) if proj is None else self.const(pre + "out.b",
+                                                                                                 proj[1])
+            h2, _, _, x1 = self.skip_norm(a, x, out_b, blk.norm2, pre + "norm2")
         else:
             x1 = self.node("Add", [x, a], [pre + "sum1"])
             h2 = self.layer_norm(x1, blk.norm2, pre + "norm2")
@@ -161,36 +167,39 @@ def build(model: nn.Module) -> bytes:
         hx, x = outs[0], outs[-1]
     memory = hx  # (N, d) = enc_norm(x)
 
-    # decoder keys and values of every layer from one product with the memory: (N, 2L d) -> 2L x (h, N, hd)
+    # The decoder's one query attends to the memory without projecting the memory to keys and values: per
+    # head, q_h . (Wk_h m + bk_h) = (q_h Wk_h) . m + q_h . bk_h, and the last term (the same for every key) drops
+    # out of the softmax; sum_j a_j (Wv_h m_j + bv_h) = Wv_h (sum_j a_j m_j) + bv_h, and Wv folds into the
+    # output projection. The query projection folds into q_h Wk_h (one Gemm to (heads, d)).
     dec = list(model.decoder)
-    kv = g.node("Gemm", [memory, g.const("kv.w", np.concatenate([blk.attn.kv.weight.detach().double().numpy()
-                                                                  for blk in dec], 0)),
-                         g.const("kv.b", np.concatenate([blk.attn.kv.bias.detach().double().numpy() for blk in dec]))],
-                ["kv"], transB=1)
-    kv = g.node("Reshape", [kv, g.const("kv_shape", [n, 2 * len(dec), h, hd], i64)], ["kv.4d"])
-    kv = g.node("Transpose", [kv], ["kv_heads"], perm=[1, 2, 0, 3])  # (2L, h, N, hd)
-    kvs = ["kv.%d" % j for j in range(2 * len(dec))]
-    g.node("Split", [kv, g.const("kv_split", [1] * (2 * len(dec)), i64)], kvs, axis=0)
-
     scale = 1.0 / math.sqrt(hd)
     q = g.linear("goal", model.goal_embed, "goal_embed")  # (1, d)
     hq = g.layer_norm(q, dec[0].norm1, "dec0.h")
-    heads = g.const("query_heads", [1, h, 1, hd], i64)
-    flat = g.const("query_flat", [1, d], i64)
+    per_head = g.const("query_heads", [h, d], i64)
+    flat = g.const("context_flat", [1, h * d], i64)
     for i, blk in enumerate(dec):
         pre = "dec%d." % i
-        qw = blk.attn.q.weight.detach().double().numpy() * scale
-        qb = blk.attn.q.bias.detach().double().numpy() * scale
-        qq = g.node("Gemm", [hq, g.const(pre + "q.w", qw), g.const(pre + "q.b", qb)], [pre + "q"], transB=1)
-        qq = g.node("Reshape", [qq, heads], [pre + "q4"])  # (1, h, 1, hd)
-        kt = g.node("Transpose", [kvs[2 * i]], [pre + "kt"], perm=[0, 1, 3, 2])  # (1, h, hd, N)
-        s = g.node("MatMul", [qq, kt], [pre + "scores"])
-        s = g.node("Softmax", [s], [pre + "att.p"], axis=-1)
-        a = g.node("MatMul", [s, kvs[2 * i + 1]], [pre + "att4"])  # (1, h, 1, hd)
-        a = g.node("Reshape", [a, flat], [pre + "att"])
+        wq = blk.attn.q.weight.detach().double().numpy() * scale  # (d, d): rows are the query's features
+        bq = blk.attn.q.bias.detach().double().numpy() * scale
+        wkv = blk.attn.kv.weight.detach().double().numpy()
+        bkv = blk.attn.kv.bias.detach().double().numpy()
+        wk, wv, bv = wkv[:d], wkv[d:], bkv[d:]
+        wo = blk.attn.out.weight.detach().double().numpy()
+        bo = blk.attn.out.bias.detach().double().numpy()
+        heads_w = [wq[o:o + hd].T @ wk[o:o + hd] for o in range(0, d, hd)]  # (d_in, d_mem) per head
+        qk_w = np.concatenate([m.T for m in heads_w], 0)  # (h d, d_in): Gemm transB
+        qk_b = np.concatenate([bq[o:o + hd] @ wk[o:o + hd] for o in range(0, d, hd)])
+        qk = g.node("Gemm", [hq, g.const(pre + "qk.w", qk_w), g.const(pre + "qk.b", qk_b)], [pre + "qk"], transB=1)
+        qk = g.node("Reshape", [qk, per_head], [pre + "qk.heads"])  # (h, d)
+        sc = g.node("Gemm", [qk, memory], [pre + "scores"], transB=1)  # (h, N)
+        sc = g.node("Softmax", [sc], [pre + "att.p"], axis=-1)
+        ctx = g.node("MatMul", [sc, memory], [pre + "context"])  # (h, d): per head, the weighted memory
+        ctx = g.node("Reshape", [ctx, flat], [pre + "context.flat"])
+        proj_w = np.concatenate([wo[:, o:o + hd] @ wv[o:o + hd] for o in range(0, d, hd)], 1)  # (d, h d)
+        proj_b = bo + wo @ bv
         last = i + 1 == len(dec)
-        outs = g.residual_block(a, q, blk, model.dec_norm if last else dec[i + 1].norm1, pre,
-                                "dec.out" if last else "dec%d.h" % (i + 1), last, fused=True)
+        outs = g.residual_block(ctx, q, blk, model.dec_norm if last else dec[i + 1].norm1, pre,
+                                "dec.out" if last else "dec%d.h" % (i + 1), last, fused=True, proj=(proj_w, proj_b))
         hq, q = outs[0], outs[-1]
     g.linear(hq, model.head, "head", out="action")
 

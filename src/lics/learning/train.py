@@ -75,6 +75,9 @@ class TrainConfig:
         threads: torch CPU threads (0 = every core).
         device: ``auto`` (CUDA when present), ``cpu`` or ``cuda``.
         val_batch: batch size for validation.
+        init: start from this checkpoint's weights instead of a random initialisation (fine-tuning, e.g. a
+            DAgger round on a shipped model); its model config and action scale must be the run's. The
+            optimiser and the schedule start afresh.
     """
 
     epochs: int = 30
@@ -90,6 +93,7 @@ class TrainConfig:
     threads: int = 0
     device: str = "auto"
     val_batch: int = 4096
+    init: str = ""
 
     def check(self) -> TrainConfig:
         if self.epochs < 1 or self.batch < 1 or self.val_batch < 1:
@@ -230,6 +234,30 @@ def _fingerprint(ds: DemoDataset) -> str:
     return h.hexdigest()
 
 
+def _warm_start(model: torch.nn.Module, path: str, mc: ModelConfig, scale: Tuple[float, float]) -> None:
+    """Loads the weights of checkpoint ``path`` into ``model`` (TrainConfig.init).
+
+    Raises:
+        TrainError: a checkpoint of another model config or action scale (named), or one that does not load.
+    """
+    from lics.learning.checkpoint import load_checkpoint
+
+    try:
+        ck = load_checkpoint(path)
+    except CheckpointError as exc:
+        raise TrainError("--init %s" % exc) from None
+    if ck.config.to_dict() != mc.to_dict():
+        ours, theirs = mc.to_dict(), ck.config.to_dict()
+        diff = ", ".join("%s=%r (the run: %r)" % (k, theirs.get(k), ours.get(k)) for k in sorted(ours)
+                         if ours.get(k) != theirs.get(k))
+        raise TrainError("--init %s has another model config: %s; train with the same --arch / --model-opt"
+                         % (path, diff))
+    if (ck.max_v, ck.max_w) != (float(scale[0]), float(scale[1])):
+        raise TrainError("--init %s scales actions by (%g, %g), the data by (%g, %g); its outputs would mean "
+                         "other speeds" % (path, ck.max_v, ck.max_w, scale[0], scale[1]))
+    model.load_state_dict(ck.model.state_dict())
+
+
 def train(ds: DemoDataset, out: str, model_config: Optional[ModelConfig] = None,
           config: Optional[TrainConfig] = None, resume: bool = False, progress: bool = True,
           lookahead: Optional[float] = None, stop_after: Optional[int] = None) -> Dict[str, Any]:
@@ -314,6 +342,10 @@ def _train(ds: DemoDataset, paths: Dict[str, str], mc: ModelConfig, spec: InputS
             log.info("resuming %s at epoch %d/%d", paths["last"], start_epoch, config.epochs)
     elif resume and main:
         log.info("--resume: no %s yet, starting from scratch", paths["last"])
+    if config.init and start_epoch == 1:
+        _warm_start(model, config.init, mc, scale)
+        if main:
+            log.info("--init: starting from the weights of %s", config.init)
 
     data_summary = ds.summary()
     val_bags = sorted(set(ds.bag_index[val_idx].tolist())) if len(val_idx) else []

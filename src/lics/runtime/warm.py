@@ -1,6 +1,7 @@
 """Loading the numba kernels of a control step before the first control step needs them.
 
-The local goal (:func:`lics.geometry.local_goal`), the scan's points (:meth:`lics.types.Scan.points_base`) and
+The local goal (:func:`lics.geometry.local_goal`), the network's scan (:func:`lics.data.features.scan_input`),
+the scan's points (:meth:`lics.types.Scan.points_base`) and
 the blind-side memory's cells (:mod:`lics.runtime.blind`) are numba kernels: their first call in a process loads
 them from numba's cache (about 0.15 s together) or, on the first run after an install, compiles them (seconds).
 :func:`warm_kernels` makes that first call on a throwaway input, so ``lics_node`` answers its first scan within
@@ -25,11 +26,13 @@ def warm_kernels() -> None:
     with _lock:
         if _warmed:
             return
+        from lics.data.features import InputSpec, scan_input
         from lics.geometry import local_goal
         from lics.runtime.blind import BlindSideMemory
         from lics.runtime.recovery import StallConfig
         from lics.types import Path, Pose2D, Scan
 
         local_goal(Path(np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])), Pose2D(), 2.0)
+        scan_input(np.full(720, 1.0), 0.1, 30.0, InputSpec())  # the network's scan
         BlindSideMemory(StallConfig()).remember(Scan(np.full(720, 1.0)), Pose2D(), 0.0)  # points, cells
         _warmed = True
