@@ -13,13 +13,16 @@ costs add up (measured with onnxruntime 1.19.2 and 1.32 on one thread):
   onnxruntime 1.32's SkipLayerNormalization costs about 0.2 µs a token (1.19.2's is faster than the two nodes,
   1.32's slower: the split is the one that is faster under both);
 - the decoder's single query attends with plain matrix products (``com.microsoft.MultiHeadAttention`` is
-  slower for one query), and the keys and values of all decoder layers come from one matrix product of the
-  encoder memory, as in the traced graph;
+  slower for one query), and without projecting the encoder memory to keys and values: per head the query
+  becomes ``q_h Wk_h`` (the query projection folded in: one Gemm for all heads) and is matched against the
+  memory itself (the key bias adds the same to every score and cancels in the softmax); the weighted memory
+  goes through ``Wv_h`` folded into the output projection (the weights sum to 1, so the value bias becomes a
+  constant). That is 221k multiply-adds and four nodes fewer than projecting 36 keys and values per layer;
 - the stream is 2-D ``(tokens, d_model)``, so every linear layer is one Gemm (onnxruntime fuses the FFN's
   ReLU into it) and the only reshapes are the ones around the attention nodes.
 
 Folded constants (the 1 / laser_clip of the input into the patch embedding, the positional embedding into its
-bias, the attention scale into the decoder queries) change results only by float rounding; the export checks
+bias, the attention scale and the projections of the decoder's attention as above) change results only by float rounding; the export checks
 the graph against eager torch on the manifest's probes (:func:`lics.learning.export.export_runtime`).
 
 Only the pre-norm Transformer has this form (:func:`supports`); other networks are exported by tracing.
