@@ -11,7 +11,7 @@ import pytest
 from lics.barn import TrialConfig, run_trial
 from lics.cli import build_parser, main
 from lics.data.reader import read_bag
-from lics.data.record import RecordConfig, RecordError, bag_name, record
+from lics.data.record import RecordConfig, RecordError, _expert_options, bag_name, record
 from lics.planning.base import StaticPlanner
 from lics.policies import make_policy
 from lics.types import Action
@@ -137,6 +137,25 @@ def test_a_driver_drives_while_the_expert_labels(worlds):
     assert all(s.executed.v == 0.2 and s.executed.w == 0.0 for s in steps)
     assert max(s.command.v for s in steps) > 0.5  # the labels are the expert's own actions
     assert result.outcome == "timeout"  # the creeping driver's trial, not the expert's
+
+
+def test_fsmt_labelling_another_driver_takes_its_limits_from_the_measured_velocity(worlds):
+    """FSMT's acceleration limits start from its previous command. Labelling a driver that creeps at 0.2 m/s,
+    that command is not what the robot does: with ``follow_odometry`` (the recorder's default with a driver)
+    the labels start from the robot's 0.2 m/s, one acceleration step (10 m/s² x 0.05 s) at most above it."""
+    world = load_world(worlds, 0)
+    labels = {}
+    for follow in (False, True):
+        steps = []
+        run_trial(world, make_policy("fsmt", max_v=2.0, max_w=3.14, follow_odometry=follow), StaticPlanner(),
+                  TrialConfig(max_v=2.0, max_w=3.14, timeout=2.0, seed=1), on_step=steps.append, driver=_Creep())
+        labels[follow] = np.array([s.command.v for s in steps[2:]])
+    assert labels[False].max() > 1.0  # its own imagined acceleration
+    assert labels[True].max() <= 0.2 + 10.0 * 0.05 + 1e-9
+    assert _expert_options(RecordConfig(driver="lics")) == {"follow_odometry": True}
+    assert _expert_options(RecordConfig()) == {}
+    assert _expert_options(RecordConfig(driver="lics", expert_options={"follow_odometry": False})) == {
+        "follow_odometry": False}
 
 
 def test_keep_failed_keeps_the_bags_of_failed_trials_with_their_outcome(worlds, tmp_path):

@@ -104,10 +104,19 @@ def bag_name(world_index: int, attempt: int) -> str:
     return "world_%04d_a%02d.bag" % (world_index, attempt)
 
 
+def _expert_options(config: RecordConfig) -> Dict[str, Any]:
+    """The expert's options (``lookahead`` aside). Labelling the states another policy drives, FSMT's limits
+    start from what the robot does (``follow_odometry``), unless the options say otherwise."""
+    opts = dict(config.expert_options)
+    if config.driver and config.expert == "fsmt":
+        opts.setdefault("follow_odometry", True)
+    return opts
+
+
 def _make_expert(config: RecordConfig):
     from lics.policies import make_policy
 
-    opts = dict(config.expert_options)
+    opts = _expert_options(config)
     opts.setdefault("lookahead", config.lookahead)
     try:
         return make_policy(config.expert, config.max_v, config.max_w, **opts)
@@ -169,7 +178,8 @@ def record_world(worlds_dir: str, index: int, out_dir: str, config: RecordConfig
                 nav_metric=float(result.nav_metric), steps=len(steps),
                 extra={"control_rate": config.control_rate, "attempt": a, "worlds_dir": os.path.abspath(worlds_dir),
                        "optimal_time": float(result.optimal_time), "driver": config.driver or config.expert,
-                       "driver_options": {k: str(v) for k, v in config.driver_options.items()}},
+                       "driver_options": {k: str(v) for k, v in config.driver_options.items()},
+                       "expert_options": {k: str(v) for k, v in _expert_options(config).items()}},
             )
             write_trial_bag(path, steps, meta, compression=config.compression)
             rec["bag"] = os.path.basename(path)

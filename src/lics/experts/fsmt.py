@@ -121,6 +121,11 @@ class FsmtConfig:
             margin, so the escape path avoids gaps the tubes cannot pass).
         escape_replan_period: replan the memory path this often while it guides, s.
         control_period: assumed step when the observation stamps give none, s.
+        follow_odometry: take the acceleration limits and the braking from the measured velocity
+            (``Observation.velocity``) instead of the previous command. For labelling states another policy
+            drives (DAgger: ``lics record --model``), where the expert's previous command is not what the robot
+            did; the recorder turns it on there. Off by default: driving itself, the previous command is the
+            plan the limits are about.
         tubes: tube geometry (forward/backward arcs, whisker margins).
     """
 
@@ -165,6 +170,7 @@ class FsmtConfig:
     memory_inflation: float = EscapeConfig.memory_inflation
     escape_replan_period: float = EscapeConfig.replan_period
     control_period: float = 0.05  # s
+    follow_odometry: bool = False
     tubes: TubeSetConfig = TubeSetConfig()
 
     @classmethod
@@ -422,6 +428,10 @@ class FsmtPlanner:
         dt = self._dt(float(obs.stamp))
         now = self._stamp or 0.0
         pose = obs.pose
+        if cfg.follow_odometry:
+            vel = obs.velocity
+            if math.isfinite(vel.v) and math.isfinite(vel.w):
+                self._v, self._w = float(vel.v), float(vel.w)
         if not all(math.isfinite(x) for x in (pose.x, pose.y, pose.yaw)):
             self._log.warn("pose", "pose %s is not finite; stopping", pose)
             return self._stop("bad-pose")
