@@ -116,7 +116,7 @@ def test_a_contrib_graph_that_disagrees_falls_back_to_the_traced_one(tmp_path, m
     path = _save(tmp_path)
     with caplog.at_level(logging.WARNING, logger="lics.learning.export"):
         written = export.export_runtime(path)
-    assert written["graph"] == "batch1" and "batch1-contrib not usable" in caplog.text
+    assert written["graph"] == "batch1" and "ONNX graph batch1-contrib not usable" in caplog.text
     assert json.loads(open(written["manifest"]).read())["onnx"]["graph"] == "batch1"
     load_runtime_model(path)
     runner = export.OnnxRunner(_model(), 720)  # the torch-side runner falls back the same way

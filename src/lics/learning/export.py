@@ -17,7 +17,7 @@ import math
 import os
 import time
 import warnings
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 import torch
@@ -41,6 +41,7 @@ __all__ = [
     "export_runtime",
     "export_torchscript",
     "make_runner",
+    "first_usable_graph",
     "runtime_graphs",
     "time_runner",
 ]
@@ -216,6 +217,28 @@ def runtime_graphs(model: nn.Module, beams: int, dynamic_batch: bool = False) ->
     return [("batch1-contrib", contrib), traced]
 
 
+def first_usable_graph(graphs: List[Tuple[str, Callable[[], bytes]]],
+                       attempt: Callable[[str, Callable[[], bytes], bool], Any], what: str) -> Tuple[str, Any]:
+    """``(kind, attempt(kind, build, last))`` of the first of :func:`runtime_graphs`' ``graphs`` for which
+    ``attempt`` succeeds; a failing graph is logged (naming ``what`` and the graph tried next) and the next one
+    tried.
+
+    Raises:
+        ExportError: the last graph failed too (its error).
+    """
+    from lics.inference.artifact import ArtifactError
+
+    for i, (kind, build) in enumerate(graphs):
+        last = i + 1 == len(graphs)
+        try:
+            return kind, attempt(kind, build, last)
+        except (ArtifactError, ExportError, RunnerError) as exc:
+            if last:
+                raise ExportError(str(exc)) from None
+            log.warning("%s: ONNX graph %s not usable (%s); trying %s", what, kind, exc, graphs[i + 1][0])
+    raise ExportError("%s: no ONNX graph to try" % what)
+
+
 def export_torchscript(model: nn.Module, beams: int, path: Optional[str] = None) -> torch.jit.ScriptModule:
     """Traces, freezes and optimises ``model`` for inference; optionally saves it (write-then-rename)."""
     model = model.eval()
@@ -287,18 +310,13 @@ class OnnxRunner(RuntimeOnnxRunner):
         if onnx_bytes is None:
             if model is None:
                 raise ExportError("OnnxRunner needs a model or ONNX bytes")
-            graphs = runtime_graphs(model, beams)
-            for i, (kind, build) in enumerate(graphs):
-                try:
-                    super().__init__(build(), threads=threads)
-                    if i + 1 < len(graphs):  # a faster graph must agree with the network, else the next one
-                        _verify(self, model, beams)
-                    self.graph = kind
-                    return
-                except (ExportError, RunnerError) as exc:
-                    if i + 1 == len(graphs):
-                        raise ExportError(str(exc)) from None
-                    log.warning("ONNX graph %s unusable here (%s); using %s", kind, exc, graphs[i + 1][0])
+            def load(kind: str, build: Callable[[], bytes], last: bool) -> None:
+                RuntimeOnnxRunner.__init__(self, build(), threads=threads)
+                if not last:  # a faster graph must agree with the network, else the next one
+                    _verify(self, model, beams)
+
+            self.graph, _ = first_usable_graph(runtime_graphs(model, beams), load, "the in-memory ONNX runner")
+            return
         try:
             super().__init__(onnx_bytes, threads=threads)
         except RunnerError as exc:
@@ -439,23 +457,20 @@ def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_bat
         "probes": {"count": PROBE_COUNT, "atol": PROBE_ATOL, "outputs": [[float(a) for a in row] for row in expected],
                    "inputs": "lics.inference.artifact.probe_inputs(beams, count)"},
     }
-    graphs = runtime_graphs(ck.model, beams, dynamic_batch=dynamic_batch)
-    for i, (kind, build) in enumerate(graphs):  # the fastest graph that onnxruntime runs as eager torch does
+    def probe(kind: str, build: Callable[[], bytes], last: bool) -> Tuple[bytes, str, float]:
         batch = "1" if kind.startswith("batch1") else "dynamic"
-        try:
-            data = _with_metadata(build(), {
-                "lics_checkpoint_digest": ck.digest, "arch": ck.config.arch, "batch": batch, "graph": kind,
-                "max_v": repr(ck.max_v), "max_w": repr(ck.max_w), "beams": str(beams),
-                "laser_clip": repr(spec["laser_clip"]), "lookahead": repr(spec["lookahead"]),
-            })
-            manifest["onnx"] = {"file": os.path.basename(onnx_path), "sha256": hashlib.sha256(data).hexdigest(),
-                                "batch": batch, "graph": kind, "opset": ONNX_OPSET}
-            err = check_probes(OnnxRunner(None, beams, onnx_bytes=data), manifest, onnx_path)
-            break
-        except (ArtifactError, ExportError) as exc:
-            if i + 1 == len(graphs):
-                raise ExportError(str(exc)) from None
-            log.warning("%s: ONNX graph %s not usable (%s); exporting %s", checkpoint, kind, exc, graphs[i + 1][0])
+        data = _with_metadata(build(), {
+            "lics_checkpoint_digest": ck.digest, "arch": ck.config.arch, "batch": batch, "graph": kind,
+            "max_v": repr(ck.max_v), "max_w": repr(ck.max_w), "beams": str(beams),
+            "laser_clip": repr(spec["laser_clip"]), "lookahead": repr(spec["lookahead"]),
+        })
+        manifest["onnx"] = {"file": os.path.basename(onnx_path), "sha256": hashlib.sha256(data).hexdigest(),
+                            "batch": batch, "graph": kind, "opset": ONNX_OPSET}
+        return data, batch, check_probes(OnnxRunner(None, beams, onnx_bytes=data), manifest, onnx_path)
+
+    # the fastest graph that onnxruntime runs as eager torch does
+    kind, (data, batch, err) = first_usable_graph(runtime_graphs(ck.model, beams, dynamic_batch=dynamic_batch),
+                                                  probe, checkpoint)
     atomic_write_bytes(onnx_path, data)
     atomic_write_text(man_path, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     return {"onnx": onnx_path, "manifest": man_path, "batch": batch, "graph": kind, "probe_max_abs_error": err}
