@@ -8,10 +8,9 @@ training data and the robot's input identical.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
-
-import math
 
 import numpy as np
 

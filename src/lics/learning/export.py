@@ -425,7 +425,6 @@ def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_bat
         MANIFEST_VERSION,
         PROBE_ATOL,
         PROBE_COUNT,
-        ArtifactError,
         artifact_paths,
         check_probes,
         file_sha256,

@@ -22,8 +22,9 @@ costs add up (measured with onnxruntime 1.19.2 and 1.32 on one thread):
   ReLU into it) and the only reshapes are the ones around the attention nodes.
 
 Folded constants (the 1 / laser_clip of the input into the patch embedding, the positional embedding into its
-bias, the attention scale and the projections of the decoder's attention as above) change results only by float rounding; the export checks
-the graph against eager torch on the manifest's probes (:func:`lics.learning.export.export_runtime`).
+bias, the attention scale and the projections of the decoder's attention as above) change results only by
+float rounding; the export checks the graph against eager torch on the manifest's probes
+(:func:`lics.learning.export.export_runtime`).
 
 Only the pre-norm Transformer has this form (:func:`supports`); other networks are exported by tracing.
 """
