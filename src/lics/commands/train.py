@@ -133,9 +133,7 @@ def _run(args: argparse.Namespace, dctx: Any) -> int:
                 opts["mlp_hidden"] = tuple(int(x) for x in opts["mlp_hidden"].split("x"))
             except ValueError:
                 raise UserError("--model-opt mlp_hidden=%s: expected sizes like 256x128" % opts["mlp_hidden"]) from None
-        base = ModelConfig(arch=args.arch).to_dict()
-        if args.init:
-            base = _init_config(args.init, args.arch, base)
+        base = _init_config(args.init, args.arch) if args.init else ModelConfig(arch=args.arch).to_dict()
         try:
             mc = ModelConfig.from_dict({**base, **opts})
         except TypeError as exc:  # a value of the wrong type, e.g. d_model=abc
@@ -171,8 +169,9 @@ def _run(args: argparse.Namespace, dctx: Any) -> int:
     return 0
 
 
-def _init_config(path: str, arch: str, default: dict) -> dict:
-    """The model config of the ``--init`` checkpoint (the run's architecture unless ``--arch`` names another)."""
+def _init_config(path: str, arch: str) -> dict:
+    """The model config of the ``--init`` checkpoint; an error when ``--arch`` names another architecture
+    (``transformer``, the default, cannot be told from an unset ``--arch`` and is not checked)."""
     from lics.learning.checkpoint import CheckpointError, load_checkpoint
 
     if not os.path.isfile(path):
