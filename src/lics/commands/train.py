@@ -28,7 +28,6 @@ __all__ = ["EXAMPLES", "add_arguments", "run"]
 
 EXAMPLES = """
   lics train --data data/demos --arch transformer --epochs 30 --out models/lics.pt
-  lics train --data data/demos_astar.npz --data data/demos_static.npz --arch lstm --out models/lstm.pt
   lics train --data data/demos --epochs 30 --out models/lics.pt --resume        # continue an interrupted run
   lics train --data data/demos.npz --data data/dagger.npz --init models/lics.pt --lr 3e-4 --epochs 3 --out build/ft.pt
 """
