@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import os
 import sys
 from typing import Any, Dict, List
@@ -33,14 +34,17 @@ def collect(folder: str) -> Dict[str, Any]:
         with open(path) as f:
             res = json.load(f)
         commands.append(res.get("command", ""))
-        for agg in res.get("aggregates", []):
+        aggregates = res.get("aggregates", [])
+        several = len({a["policy"] for a in aggregates}) > 1  # then the policy is part of the key
+        for agg in aggregates:
             key = "%s@%g" % (name, agg["max_v"])
-            if len({a["policy"] for a in res["aggregates"]}) > 1:
+            if several:
                 key = "%s:%s" % (agg["policy"], key)
+            time_s = agg.get("avg_time")
             out[key] = {"policy": agg["policy"], "success_pct": round(100 * agg["success"], 1),
                         "collision_pct": round(100 * agg["collision"], 1),
                         "timeout_pct": round(100 * agg["timeout"], 1),
-                        "avg_time_s": round(agg["avg_time"], 2) if agg.get("avg_time") == agg.get("avg_time") else None,
+                        "avg_time_s": None if time_s is None or math.isnan(time_s) else round(time_s, 2),
                         "trials": agg["n_trials"]}
     if not out:
         raise SystemExit("validation_table: %s holds no bench output (no */results.json)" % folder)

@@ -32,7 +32,7 @@ Only the pre-norm Transformer has this form (:func:`supports`); other networks a
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 from torch import nn
@@ -88,22 +88,21 @@ class _Graph:
                          [name], axis=-1, epsilon=float(norm.eps))
 
     def residual_block(self, att: str, x: str, blk: nn.Module, nxt: nn.LayerNorm, pre: str, out: str,
-                       last: bool, fused: bool, proj: Optional[tuple] = None) -> List[str]:
+                       last: bool, fused: bool, proj: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> List[str]:
         """The rest of a pre-norm block after its attention heads ``att`` (concatenated, before the output
         projection) on the residual stream ``x``: ``x1 = x + out(att)``, ``x2 = x1 + FFN(norm2(x1))``; returns
         ``[nxt(x2), x2]`` (``[nxt(x2)]`` for the ``last`` block, whose sum nothing reads).
 
         ``fused``: each residual sum and the LayerNorm after it are one SkipLayerNormalization (which adds the
         bias too); else an Add and a LayerNormalization (onnxruntime 1.32's SkipLayerNormalization costs about
-        0.2 µs a token, more than the two nodes on the encoder's 36; 1.19's less)."""
-        if proj is None:
-            a = self.linear(att, blk.attn.out, pre + "out", bias=not fused)
-        else:  # the output projection given as (weight (out, in), bias) arrays
-            a = self.node("Gemm", [att, self.const(pre + "out.w", proj[0])] +
-                          ([] if fused else [self.const(pre + "out.b", proj[1])]), [pre + "out"], transB=1)
+        0.2 µs a token, more than the two nodes on the encoder's 36; 1.19's less).
+
+        ``proj``: the output projection as ``(weight (out, in), bias)`` arrays (default: the block's own)."""
+        w, b = proj if proj is not None else (blk.attn.out.weight.detach().cpu().double().numpy(),
+                                              blk.attn.out.bias.detach().cpu().double().numpy())
+        out_w, out_b = self.const(pre + "out.w", w), self.const(pre + "out.b", b)
+        a = self.node("Gemm", [att, out_w] + ([] if fused else [out_b]), [pre + "out"], transB=1)
         if fused:
-            out_b = self.weight(pre + "out.b", blk.attn.out.bias) if proj is None else self.const(pre + "out.b",
-                                                                                                 proj[1])
             h2, _, _, x1 = self.skip_norm(a, x, out_b, blk.norm2, pre + "norm2")
         else:
             x1 = self.node("Add", [x, a], [pre + "sum1"])

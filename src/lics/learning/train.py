@@ -246,8 +246,8 @@ def _warm_start(model: torch.nn.Module, path: str, mc: ModelConfig, scale: Tuple
         ck = load_checkpoint(path)
     except CheckpointError as exc:
         raise TrainError("--init %s" % exc) from None
-    if ck.config.to_dict() != mc.to_dict():
-        ours, theirs = mc.to_dict(), ck.config.to_dict()
+    ours, theirs = mc.to_dict(), ck.config.to_dict()
+    if theirs != ours:
         diff = ", ".join("%s=%r (the run: %r)" % (k, theirs.get(k), ours.get(k)) for k in sorted(ours)
                          if ours.get(k) != theirs.get(k))
         raise TrainError("--init %s has another model config: %s; train with the same --arch / --model-opt"
