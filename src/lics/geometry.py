@@ -88,7 +88,7 @@ def local_goal(plan: Optional[Path], pose: Pose2D, lookahead: float) -> LocalGoa
     pts = np.asarray(plan.points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise GeometryError("plan points have shape %s, expected (n, 2)" % (pts.shape,))
-    if not np.all(np.isfinite(pts)):
+    if not _all_finite(pts):
         return LocalGoal(0.0, 0.0, 1.0, 0.0, False)
     gx, gy = _lookahead_point(pts, pose, float(lookahead))
     n = math.hypot(gx, gy)
@@ -180,8 +180,18 @@ def _lookahead_kernel(pts: np.ndarray, x: float, y: float, c: float, s: float,
     return False, lx[n - 1], ly[n - 1], lx[n - 1], ly[n - 1]
 
 
+def _all_finite(pts: np.ndarray) -> bool:
+    """``np.all(np.isfinite(pts))`` of an (n, 2) array, as a kernel: a control step calls it every scan, and a
+    numpy reduction costs more there than its own microseconds (it evicts the network's weights from the cache)."""
+    for j in range(pts.shape[0]):
+        if not (math.isfinite(pts[j, 0]) and math.isfinite(pts[j, 1])):
+            return False
+    return True
+
+
 if numba is not None:
     _lookahead_kernel = numba.njit(cache=True, nogil=True)(_lookahead_kernel)
+    _all_finite = numba.njit(cache=True, nogil=True)(_all_finite)
 
 
 def clean_ranges(ranges: np.ndarray, range_min: float, range_max: float, fill: float) -> np.ndarray:

@@ -19,14 +19,21 @@ names the file and the command to run:
 - a network whose probe outputs are not finite (NaN/inf weights) or differ from eager torch's by more than
   the manifest's tolerance (a broken runtime or a corrupt graph).
 
+For a pre-norm Transformer the export also writes ``NAME.runtime.npz``, the *split form* the run time prefers
+(:mod:`lics.inference.decoder`: the encoder in onnxruntime, the decoder in a numba kernel, the same network and
+the same probes, faster for one sample); the manifest's ``split`` entry records its sha256. A tampered split file
+is refused like a tampered graph; a missing one (or no numba) runs the complete graph ``NAME.onnx``, with one log
+line that names the export command.
+
 The ``.pt`` stays the training and export format; a robot may ship only ``NAME.onnx`` + ``NAME.runtime.json``
-(the check against the checkpoint is then skipped, the other checks are not).
+(+ ``NAME.runtime.npz``): the check against the checkpoint is then skipped, the other checks are not.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 from dataclasses import dataclass, field
@@ -47,7 +54,10 @@ __all__ = [
     "load_runtime_model",
     "probe_inputs",
     "read_manifest",
+    "split_path",
 ]
+
+log = logging.getLogger(__name__)
 
 MANIFEST_FORMAT = "lics-runtime"
 MANIFEST_VERSION = 1
@@ -90,6 +100,11 @@ def artifact_paths(model: str) -> Tuple[str, str, str]:
             stem = stem[: -len(suffix)]
             break
     return stem + ".pt", stem + ".onnx", stem + ".runtime.json"
+
+
+def split_path(model: str) -> str:
+    """The split run-time form ``NAME.runtime.npz`` of a model named by any of its files."""
+    return artifact_paths(model)[1][: -len(".onnx")] + ".runtime.npz"
 
 
 def export_command(model: str) -> str:
@@ -197,14 +212,16 @@ def check_probes(runner: Any, man: Dict[str, Any], where: str) -> float:
     return err
 
 
-def load_runtime_model(model: str, expect_arch: Optional[str] = None, threads: int = 1
+def load_runtime_model(model: str, expect_arch: Optional[str] = None, threads: int = 1, split: bool = True
                        ) -> Tuple[RuntimeModel, Any]:
-    """Loads and verifies the run-time artifact of ``model``; returns the description and an ONNX runner.
+    """Loads and verifies the run-time artifact of ``model``; returns the description and a runner: the split
+    form's (``onnx+numba``) when the manifest names one, else the complete graph's (``onnx``).
 
     Args:
         model: ``NAME.pt`` (or ``NAME.onnx`` / ``NAME.runtime.json``).
         expect_arch: when given, a model of another architecture is an error.
         threads: onnxruntime intra-op threads (1 on the robot: batch-1 inference is overhead-bound).
+        split: use the split form when there is one (``False``: always the complete graph).
 
     Raises:
         ArtifactError: see the module docstring; every message names the file and what to run.
@@ -235,9 +252,49 @@ def load_runtime_model(model: str, expect_arch: Optional[str] = None, threads: i
                 "%s and %s were exported from another version of %s (stale run-time artifact); run `%s`"
                 % (onnx_path, man_path, ckpt_path, export_command(model))
             )
+    if split and man.get("split"):
+        runner = _split_runner(model, man, man_path, threads)
+        if runner is not None:
+            return desc, runner
     try:
         runner = OnnxRunner(data, threads=threads)
     except RunnerError as exc:
         raise ArtifactError("%s: %s" % (onnx_path, exc)) from None
     check_probes(runner, man, onnx_path)
     return desc, runner
+
+
+def _split_runner(model: str, man: Dict[str, Any], man_path: str, threads: int) -> Any:
+    """The verified split-form runner the manifest names, or ``None`` (logged) when its file is missing or numba
+    is not installed (the complete graph runs instead).
+
+    Raises:
+        ArtifactError: a split file that does not match the manifest's sha256 (tampered) or fails its probes.
+    """
+    from lics.inference.decoder import SplitRunner, numba_available
+    from lics.inference.runners import RunnerError
+
+    path = split_path(model)
+    if not os.path.exists(path):
+        log.warning("%s is missing (named by %s): running the complete graph, about 25 us slower a step; `%s` "
+                    "writes it", path, man_path, export_command(model))
+        return None
+    if not numba_available():
+        log.warning("numba is not installed: %s runs the complete graph instead of %s (pip install "
+                    "'numba>=0.58.1')", model, path)
+        return None
+    with open(path, "rb") as f:
+        data = f.read()
+    recorded = str(man["split"].get("sha256", ""))
+    actual = hashlib.sha256(data).hexdigest()
+    if actual != recorded:
+        raise ArtifactError(
+            "%s does not match its manifest %s (sha256 %s..., recorded %s...): a replaced or tampered network; "
+            "refusing it. Re-export the genuine model with `%s`"
+            % (path, man_path, actual[:12], recorded[:12], export_command(model)))
+    try:
+        runner = SplitRunner(data, man["split"], threads=threads)
+    except RunnerError as exc:
+        raise ArtifactError("%s: %s; rewrite it with `%s`" % (path, exc, export_command(model))) from None
+    check_probes(runner, man, path)
+    return runner

@@ -7,7 +7,7 @@ float32 unit vector, ``action`` (B, 2) float32 normalised ``(v, ω)``, and a ``n
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -48,11 +48,15 @@ class OnnxRunner(Batch1Mixin):
     Args:
         onnx_bytes: the serialised ONNX model (inputs ``scan``, ``goal``; output ``action``).
         threads: intra-op threads; batch-1 inference of the ~5 MFLOP Transformer is fastest on one.
+        inputs: the graph's input names (a network's are ``scan`` and ``goal``; the split form's encoder has
+            ``scan`` only, :mod:`lics.inference.decoder`).
+        output: the name of the output read (the first when ``None``).
     """
 
     name = "onnx"
 
-    def __init__(self, onnx_bytes: bytes, threads: int = 1) -> None:
+    def __init__(self, onnx_bytes: bytes, threads: int = 1, inputs: Sequence[str] = ("goal", "scan"),
+                 output: Optional[str] = None) -> None:
         try:
             import onnxruntime as ort
         except ImportError as exc:
@@ -68,11 +72,14 @@ class OnnxRunner(Batch1Mixin):
         except Exception as exc:  # onnxruntime raises its own exception types
             raise RunnerError("onnxruntime cannot load the model: %s" % exc) from None
         names = sorted(i.name for i in self.session.get_inputs())
-        if names != ["goal", "scan"]:
-            raise RunnerError("the ONNX graph's inputs are %s, expected scan and goal" % names)
+        if names != sorted(inputs):
+            raise RunnerError("the ONNX graph's inputs are %s, expected %s" % (names, " and ".join(sorted(inputs))))
         shape = [i for i in self.session.get_inputs() if i.name == "scan"][0].shape
         self.batch1 = shape[0] == 1
-        self._out = [self.session.get_outputs()[0].name]
+        outputs = [o.name for o in self.session.get_outputs()]
+        if output is not None and output not in outputs:
+            raise RunnerError("the ONNX graph's outputs are %s, expected %s" % (outputs, output))
+        self._out = [output or outputs[0]]
 
     def _one(self, scan: np.ndarray, goal: np.ndarray) -> np.ndarray:
         return self.session.run(self._out, {"scan": scan, "goal": goal})[0]

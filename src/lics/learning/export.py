@@ -398,7 +398,9 @@ def time_runner(runner, beams: int, calls: int = 1000, warmup: int = 100) -> np.
 
 
 def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_batch: bool = False) -> Dict[str, object]:
-    """Writes the run-time artifact of a checkpoint: ``NAME.onnx`` and ``NAME.runtime.json`` beside it.
+    """Writes the run-time artifact of a checkpoint: ``NAME.onnx`` and ``NAME.runtime.json`` beside it, and for a
+    pre-norm Transformer the split form ``NAME.runtime.npz`` (:mod:`lics.inference.decoder`), which the run time
+    prefers.
 
     The ONNX graph is checked on the manifest's probe inputs against eager torch before anything is written, so
     a broken export never reaches a robot. See :mod:`lics.inference.artifact` for what the run time verifies.
@@ -429,6 +431,7 @@ def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_bat
         check_probes,
         file_sha256,
         probe_inputs,
+        split_path,
     )
     from lics.learning.checkpoint import load_checkpoint
 
@@ -470,6 +473,38 @@ def export_runtime(checkpoint: str, onnx_path: Optional[str] = None, dynamic_bat
     # the fastest graph that onnxruntime runs as eager torch does
     kind, (data, batch, err) = first_usable_graph(runtime_graphs(ck.model, beams, dynamic_batch=dynamic_batch),
                                                   probe, checkpoint)
+    split_file = split_path(onnx_path)
+    split = _split_form(ck, manifest, split_file) if kind == "batch1-contrib" else None
     atomic_write_bytes(onnx_path, data)
+    if split is not None:
+        atomic_write_bytes(split_file, split)
+    elif os.path.exists(split_file):  # a split form of an earlier export would not match this network
+        os.remove(split_file)
     atomic_write_text(man_path, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    return {"onnx": onnx_path, "manifest": man_path, "batch": batch, "graph": kind, "probe_max_abs_error": err}
+    return {"onnx": onnx_path, "manifest": man_path, "batch": batch, "graph": kind, "probe_max_abs_error": err,
+            "split": split_file if split is not None else None,
+            "split_probe_max_abs_error": manifest["split"]["probe_max_abs_error"] if split is not None else None}
+
+
+def _split_form(ck: Any, manifest: Dict[str, Any], path: str) -> Optional[bytes]:
+    """The bytes of the split run-time form (:mod:`lics.inference.decoder`) of a pre-norm Transformer, checked
+    on the manifest's probes, and its ``split`` manifest entry; ``None`` (logged) when it cannot be written or
+    does not agree with eager torch (the run time then runs the complete graph)."""
+    from lics.inference.artifact import ArtifactError, check_probes
+    from lics.inference.decoder import SplitRunner, write_split
+    from lics.learning import onnx_graph
+
+    cfg = ck.config
+    try:
+        arrays, eps = onnx_graph.decoder_arrays(ck.model)
+        data = write_split(onnx_graph.build(ck.model, encoder_only=True), arrays, eps)
+        entry = {"file": os.path.basename(path), "sha256": hashlib.sha256(data).hexdigest(),
+                 "graph": "batch1-contrib-encoder", "decoder": "numba", "layers": int(cfg.dec_layers),
+                 "d_model": int(cfg.d_model), "heads": int(cfg.heads), "ffn": int(cfg.ffn)}
+        manifest["split"] = entry
+        entry["probe_max_abs_error"] = check_probes(SplitRunner(data, entry), manifest, path)
+    except (ImportError, ValueError, ArtifactError, RunnerError) as exc:
+        manifest.pop("split", None)
+        log.warning("%s: no split run-time form (%s); the run time runs the complete graph", path, exc)
+        return None
+    return data

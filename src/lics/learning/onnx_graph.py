@@ -37,7 +37,7 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 from torch import nn
 
-__all__ = ["CONTRIB_DOMAIN", "build", "supports"]
+__all__ = ["CONTRIB_DOMAIN", "build", "decoder_arrays", "supports"]
 
 CONTRIB_DOMAIN = "com.microsoft"
 OPSET = 17
@@ -87,11 +87,12 @@ class _Graph:
                                                 self.weight(name + ".beta", norm.bias)],
                          [name], axis=-1, epsilon=float(norm.eps))
 
-    def residual_block(self, att: str, x: str, blk: nn.Module, nxt: nn.LayerNorm, pre: str, out: str,
+    def residual_block(self, att: str, x: str, blk: nn.Module, nxt: Optional[nn.LayerNorm], pre: str, out: str,
                        last: bool, fused: bool, proj: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> List[str]:
         """The rest of a pre-norm block after its attention heads ``att`` (concatenated, before the output
         projection) on the residual stream ``x``: ``x1 = x + out(att)``, ``x2 = x1 + FFN(norm2(x1))``; returns
-        ``[nxt(x2), x2]`` (``[nxt(x2)]`` for the ``last`` block, whose sum nothing reads).
+        ``[nxt(x2), x2]`` (``[nxt(x2)]`` for the ``last`` block, whose sum nothing reads; ``[x2]`` when ``nxt`` is
+        ``None``: an Add).
 
         ``fused``: each residual sum and the LayerNorm after it are one SkipLayerNormalization (which adds the
         bias too); else an Add and a LayerNormalization (onnxruntime 1.32's SkipLayerNormalization costs about
@@ -108,10 +109,12 @@ class _Graph:
             x1 = self.node("Add", [x, a], [pre + "sum1"])
             h2 = self.layer_norm(x1, blk.norm2, pre + "norm2")
         f = self.node("Relu", [self.linear(h2, blk.ff.fc1, pre + "fc1")], [pre + "fc1.relu"])
-        f = self.linear(f, blk.ff.fc2, pre + "fc2", bias=not fused)
-        if fused:
+        f = self.linear(f, blk.ff.fc2, pre + "fc2", bias=not fused or nxt is None)
+        if fused and nxt is not None:
             outs = self.skip_norm(f, x1, self.weight(pre + "fc2.b", blk.ff.fc2.bias), nxt, out, keep_sum=not last)
             return [outs[0], outs[-1]] if not last else [outs[0]]
+        if nxt is None:  # the stream itself is the output (the split form's encoder)
+            return [self.node("Add", [x1, f], [out])]
         x2 = self.node("Add", [x1, f], [pre + "sum2"])
         return [self.layer_norm(x2, nxt, out)] + ([] if last else [x2])
 
@@ -126,9 +129,73 @@ class _Graph:
         return outs
 
 
-def build(model: nn.Module) -> bytes:
-    """The serialised batch-1 ONNX graph of a pre-norm LiCS Transformer (inputs ``scan`` (1, H), ``goal``
-    (1, 2); output ``action`` (1, 2)).
+def _array(t: object) -> np.ndarray:
+    return t.detach().cpu().double().numpy()
+
+
+def _fold_decoder(model: nn.Module) -> Dict[str, np.ndarray]:
+    """The complete graph's decoder attention, folded (float64): per layer ``dec{i}.qk.w`` (heads d, d) /
+    ``.b`` and ``dec{i}.proj.w`` (d, heads d) / ``.b``.
+
+    The decoder's one query attends to the memory without projecting the memory to keys and values: per head,
+    ``q_h . (Wk_h m + bk_h) = (q_h Wk_h) . m + q_h . bk_h``, and the last term (the same for every key) drops out
+    of the softmax; ``sum_j a_j (Wv_h m_j + bv_h) = Wv_h (sum_j a_j m_j) + bv_h``, and ``Wv`` folds into the
+    output projection. The query projection (and the attention scale) folds into ``q_h Wk_h`` (one Gemm to
+    ``(heads, d)``).
+    """
+    cfg = model.cfg
+    d = cfg.d_model
+    hd = d // cfg.heads
+    scale = 1.0 / math.sqrt(hd)
+    heads = range(0, d, hd)
+    out = {}
+    for i, blk in enumerate(model.decoder):
+        pre = "dec%d." % i
+        wq, bq = _array(blk.attn.q.weight) * scale, _array(blk.attn.q.bias) * scale  # rows: the query's features
+        wkv, bkv = _array(blk.attn.kv.weight), _array(blk.attn.kv.bias)
+        wk, wv, bv = wkv[:d], wkv[d:], bkv[d:]
+        wo, bo = _array(blk.attn.out.weight), _array(blk.attn.out.bias)
+        out[pre + "qk.w"] = np.concatenate([wk[o:o + hd].T @ wq[o:o + hd] for o in heads], 0)  # (h d, d_in)
+        out[pre + "qk.b"] = np.concatenate([bq[o:o + hd] @ wk[o:o + hd] for o in heads])
+        out[pre + "proj.w"] = np.concatenate([wo[:, o:o + hd] @ wv[o:o + hd] for o in heads], 1)  # (d, h d)
+        out[pre + "proj.b"] = bo + wo @ bv
+    return out
+
+
+def decoder_arrays(model: nn.Module) -> Tuple[Dict[str, np.ndarray], float]:
+    """The split form's decoder (:mod:`lics.inference.decoder`): the final encoder LayerNorm, the goal embedding,
+    the decoder layers, the final LayerNorm and the head, each as its module's weight and bias (float64, keyed as
+    :func:`lics.inference.decoder.decoder_keys` names them), and the LayerNorms' one epsilon.
+
+    Raises:
+        ValueError: a network :func:`supports` says no to, or LayerNorms with different epsilons.
+    """
+    if not supports(model):
+        raise ValueError("the split form is written for a pre-norm LiCS Transformer only")
+    mods = {"enc_norm": model.enc_norm, "goal_embed": model.goal_embed, "dec_norm": model.dec_norm,
+            "head": model.head}
+    for i, blk in enumerate(model.decoder):
+        pre = "dec%d." % i
+        mods.update({pre + "norm1": blk.norm1, pre + "q": blk.attn.q, pre + "kv": blk.attn.kv,
+                     pre + "out": blk.attn.out, pre + "norm2": blk.norm2, pre + "fc1": blk.ff.fc1,
+                     pre + "fc2": blk.ff.fc2})
+    out = {}
+    for name, m in mods.items():
+        norm = isinstance(m, nn.LayerNorm)
+        out[name + (".g" if norm else ".w")] = _array(m.weight)
+        out[name + ".b"] = _array(m.bias)
+    eps = {float(m.eps) for m in mods.values() if isinstance(m, nn.LayerNorm)}
+    if len(eps) != 1:
+        raise ValueError("the decoder's LayerNorms have different epsilons %s" % sorted(eps))
+    return out, eps.pop()
+
+
+def build(model: nn.Module, encoder_only: bool = False) -> bytes:
+    """The serialised batch-1 ONNX graph of a pre-norm LiCS Transformer: inputs ``scan`` (1, H), ``goal``
+    (1, 2); output ``action`` (1, 2).
+
+    ``encoder_only``: the split form's encoder (:mod:`lics.inference.decoder`): input ``scan`` only, output
+    ``encoded`` (N, d), the residual stream after the last encoder block (before ``enc_norm``).
 
     Raises:
         ValueError: a network :func:`supports` says no to.
@@ -140,7 +207,6 @@ def build(model: nn.Module) -> bytes:
     model = model.eval()
     cfg = model.cfg
     n, p, d, h = cfg.patches, cfg.patch_size, cfg.d_model, cfg.heads
-    hd = d // h
     clip = float(cfg.laser_clip)
     g = _Graph()
     i64 = np.int64
@@ -165,54 +231,48 @@ def build(model: nn.Module) -> bytes:
                    domain=CONTRIB_DOMAIN, num_heads=h)
         a = g.node("Reshape", [a, tokens2], [pre + "att"])
         last = i + 1 == len(blocks)
+        if last and encoder_only:
+            g.residual_block(a, x, blk, None, pre, "encoded", last, fused=False)
+            break
         outs = g.residual_block(a, x, blk, model.enc_norm if last else blocks[i + 1].norm1, pre,
                                 "memory" if last else "enc%d.h" % (i + 1), last, fused=False)
         hx, x = outs[0], outs[-1]
+    if encoder_only:
+        inputs = [helper.make_tensor_value_info("scan", TensorProto.FLOAT, [1, cfg.beams])]
+        outputs = [helper.make_tensor_value_info("encoded", TensorProto.FLOAT, [n, d])]
+        return _serialise(g, helper, "lics_batch1_encoder", inputs, outputs)
     memory = hx  # (N, d) = enc_norm(x)
 
-    # The decoder's one query attends to the memory without projecting the memory to keys and values: per
-    # head, q_h . (Wk_h m + bk_h) = (q_h Wk_h) . m + q_h . bk_h, and the last term (the same for every key) drops
-    # out of the softmax; sum_j a_j (Wv_h m_j + bv_h) = Wv_h (sum_j a_j m_j) + bv_h, and Wv folds into the
-    # output projection. The query projection folds into q_h Wk_h (one Gemm to (heads, d)).
+    # the decoder, folded as _fold_decoder says: per head, (q_h Wk_h) against the memory, Wv_h in the projection
+    folded = _fold_decoder(model)
     dec = list(model.decoder)
-    scale = 1.0 / math.sqrt(hd)
     q = g.linear("goal", model.goal_embed, "goal_embed")  # (1, d)
     hq = g.layer_norm(q, dec[0].norm1, "dec0.h")
     per_head = g.const("query_heads", [h, d], i64)
     flat = g.const("context_flat", [1, h * d], i64)
     for i, blk in enumerate(dec):
         pre = "dec%d." % i
-        wq = blk.attn.q.weight.detach().double().numpy() * scale  # (d, d): rows are the query's features
-        bq = blk.attn.q.bias.detach().double().numpy() * scale
-        wkv = blk.attn.kv.weight.detach().double().numpy()
-        bkv = blk.attn.kv.bias.detach().double().numpy()
-        wk, wv, bv = wkv[:d], wkv[d:], bkv[d:]
-        wo = blk.attn.out.weight.detach().double().numpy()
-        bo = blk.attn.out.bias.detach().double().numpy()
-        heads_w = [wq[o:o + hd].T @ wk[o:o + hd] for o in range(0, d, hd)]  # (d_in, d_mem) per head
-        qk_w = np.concatenate([m.T for m in heads_w], 0)  # (h d, d_in): Gemm transB
-        qk_b = np.concatenate([bq[o:o + hd] @ wk[o:o + hd] for o in range(0, d, hd)])
-        qk = g.node("Gemm", [hq, g.const(pre + "qk.w", qk_w), g.const(pre + "qk.b", qk_b)], [pre + "qk"], transB=1)
+        qk = g.node("Gemm", [hq, g.const(pre + "qk.w", folded[pre + "qk.w"]), g.const(pre + "qk.b", folded[pre + "qk.b"])],
+                    [pre + "qk"], transB=1)
         qk = g.node("Reshape", [qk, per_head], [pre + "qk.heads"])  # (h, d)
         sc = g.node("Gemm", [qk, memory], [pre + "scores"], transB=1)  # (h, N)
         sc = g.node("Softmax", [sc], [pre + "att.p"], axis=-1)
         ctx = g.node("MatMul", [sc, memory], [pre + "context"])  # (h, d): per head, the weighted memory
         ctx = g.node("Reshape", [ctx, flat], [pre + "context.flat"])
-        proj_w = np.concatenate([wo[:, o:o + hd] @ wv[o:o + hd] for o in range(0, d, hd)], 1)  # (d, h d)
-        proj_b = bo + wo @ bv
         last = i + 1 == len(dec)
         outs = g.residual_block(ctx, q, blk, model.dec_norm if last else dec[i + 1].norm1, pre,
-                                "dec.out" if last else "dec%d.h" % (i + 1), last, fused=True, proj=(proj_w, proj_b))
+                                "dec.out" if last else "dec%d.h" % (i + 1), last, fused=True,
+                                proj=(folded[pre + "proj.w"], folded[pre + "proj.b"]))
         hq, q = outs[0], outs[-1]
     g.linear(hq, model.head, "head", out="action")
+    inputs = [helper.make_tensor_value_info("scan", TensorProto.FLOAT, [1, cfg.beams]),
+              helper.make_tensor_value_info("goal", TensorProto.FLOAT, [1, 2])]
+    outputs = [helper.make_tensor_value_info("action", TensorProto.FLOAT, [1, 2])]
+    return _serialise(g, helper, "lics_batch1_contrib", inputs, outputs)
 
-    graph = helper.make_graph(
-        g.nodes, "lics_batch1_contrib",
-        [helper.make_tensor_value_info("scan", TensorProto.FLOAT, [1, cfg.beams]),
-         helper.make_tensor_value_info("goal", TensorProto.FLOAT, [1, 2])],
-        [helper.make_tensor_value_info("action", TensorProto.FLOAT, [1, 2])],
-        initializer=g.inits,
-    )
+
+def _serialise(g: _Graph, helper: object, name: str, inputs: List[object], outputs: List[object]) -> bytes:
+    graph = helper.make_graph(g.nodes, name, inputs, outputs, initializer=g.inits)
     proto = helper.make_model(graph, producer_name="lics", opset_imports=[
         helper.make_opsetid("", OPSET), helper.make_opsetid(CONTRIB_DOMAIN, 1)])
     proto.ir_version = 8  # what onnxruntime 1.19.2 (the run-time floor) reads
