@@ -314,8 +314,8 @@ def test_nan_weights_with_a_recomputed_digest_are_refused_at_load(tmp_path):
 
 
 def test_export_writes_an_artifact_the_run_time_verifies(tmp_path):
-    """``lics export`` output loads without torch objects, and a NaN planted in the ONNX graph (with the manifest's
-    sha256 recomputed, so only the probes can tell) is refused."""
+    """``lics export`` output loads without torch objects, and a NaN planted in the ONNX graph or in the split form
+    (with the manifest's sha256 recomputed, so only the probes can tell) is refused."""
     import hashlib
     import json
 
@@ -342,6 +342,18 @@ def test_export_writes_an_artifact_the_run_time_verifies(tmp_path):
     man["onnx"]["sha256"] = hashlib.sha256(data).hexdigest()
     json.dump(man, open(written["manifest"], "w"))
     with pytest.raises(ArtifactError, match="not finite .*refusing it"):
+        load_runtime_model(path, split=False)
+    # the same in the split form (its own sha256 recomputed): its probes refuse it
+    import io
+
+    z = dict(np.load(written["split"]))
+    z["dec0.fc2.w"].flat[0] = np.nan
+    buf = io.BytesIO()
+    np.savez(buf, **z)
+    open(written["split"], "wb").write(buf.getvalue())
+    man["split"]["sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
+    json.dump(man, open(written["manifest"], "w"))
+    with pytest.raises(ArtifactError, match=r"m.runtime.npz: the network's output is not finite .*refusing it"):
         load_runtime_model(path)
 
 
@@ -354,4 +366,4 @@ def test_lics_train_writes_the_run_time_artifact_of_its_best_checkpoint(tmp_path
     summary = train(synthetic_dataset(64), out, ModelConfig(), TrainConfig(epochs=1, batch=32))
     man = read_manifest(artifact_paths(out)[2])
     assert man["checkpoint"]["sha256"] == file_sha256(out) and summary["runtime"]["onnx"].endswith("t.onnx")
-    assert make_policy("lics", max_v=1.0, max_w=1.0, model=out).backend == "onnx"
+    assert make_policy("lics", max_v=1.0, max_w=1.0, model=out).backend == "onnx+numba"

@@ -38,20 +38,21 @@ MODEL = ROOT / "models" / "lics.pt"
 
 def _copy_model(tmp_path, name="lics", with_pt=True):
     """The shipped artifact (and checkpoint) copied into ``tmp_path``; returns the ``.pt`` path there."""
-    for suffix in (".onnx", ".runtime.json") + ((".pt",) if with_pt else ()):
+    for suffix in (".onnx", ".runtime.json", ".runtime.npz") + ((".pt",) if with_pt else ()):
         shutil.copy(str(ROOT / "models" / ("lics" + suffix)), str(tmp_path / (name + suffix)))
     return str(tmp_path / (name + ".pt"))
 
 
 def test_the_shipped_artifact_describes_its_network():
     desc, runner = load_runtime_model(str(MODEL), expect_arch="transformer")
-    assert desc.arch == "transformer" and runner.name == "onnx"
+    assert desc.arch == "transformer" and runner.name == "onnx+numba"  # the split form
     spec = desc.input_spec
     assert (spec.beams, spec.laser_clip, spec.lookahead) == (720, 5.0, 2.0)
     assert (desc.max_v, desc.max_w) == (2.0, 3.14)
     man = read_manifest(artifact_paths(str(MODEL))[2])
     assert man["checkpoint"]["sha256"] == file_sha256(str(MODEL))  # exported from the shipped .pt
     assert man["onnx"]["sha256"] == file_sha256(str(MODEL.with_suffix(".onnx")))
+    assert man["split"]["sha256"] == file_sha256(str(MODEL.with_suffix(".runtime.npz")))
     assert check_probes(runner, man, "shipped") < 1e-4
 
 
@@ -95,7 +96,7 @@ def test_the_run_time_imports_no_torch():
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     line = out.stdout.split()
-    assert line[1] == "1" and line[2] == "0" and line[-1] == "onnx", out.stdout  # success, no collision
+    assert line[1] == "1" and line[2] == "0" and line[-1] == "onnx+numba", out.stdout  # success, no collision
 
 
 def test_shipped_policy_drives_a_generated_world_through_the_safety_check():
@@ -144,7 +145,7 @@ def test_a_stale_artifact_names_the_export_command(tmp_path):
 def test_the_artifact_alone_runs_without_its_checkpoint(tmp_path):
     pt = _copy_model(tmp_path, with_pt=False)
     desc, runner = load_runtime_model(pt)
-    assert desc.arch == "transformer" and runner.name == "onnx"
+    assert desc.arch == "transformer" and runner.name == "onnx+numba"
 
 
 def test_manifest_probes_catch_a_network_that_gives_other_numbers(tmp_path):
@@ -189,3 +190,74 @@ def test_an_unknown_backend_is_one_clear_error():
 
     with pytest.raises(LicsPolicyError, match="backend='tensorrt' must be one of"):
         make_policy("lics", max_v=1.0, max_w=1.0, model=str(MODEL), backend="tensorrt")
+
+
+# ------------------------------------------------------------------------------ the split run-time form ---
+def test_the_split_form_computes_what_the_complete_graph_does():
+    """The shipped model's encoder graph + decoder kernel against its complete graph, on scans from 0 to beyond
+    the laser clip, one sample at a time and as a batch."""
+    _, split = load_runtime_model(str(MODEL))
+    _, whole = load_runtime_model(str(MODEL), split=False)
+    assert (split.name, whole.name) == ("onnx+numba", "onnx")
+    rng = np.random.default_rng(5)
+    scan = (rng.random((40, 720)) * 6.0).astype(np.float32)
+    ang = rng.uniform(-np.pi, np.pi, 40)
+    goal = np.stack([np.cos(ang), np.sin(ang)], 1).astype(np.float32)
+    got, ref = split.run(scan, goal), whole.run(scan, goal)
+    assert got.shape == (40, 2) and got.dtype == np.float32
+    assert float(np.max(np.abs(got - ref))) < 2e-6
+    one = np.concatenate([split.run(scan[i:i + 1], goal[i:i + 1]) for i in range(3)])
+    assert np.array_equal(one, got[:3])
+
+
+def test_the_decoder_kernel_is_its_python_form():
+    """The numba kernel computes what its plain-Python source does (fastmath only reorders float sums)."""
+    from lics.inference import decoder
+
+    _, split = load_runtime_model(str(MODEL))
+    scan, goal = probe_inputs(720, 1)
+    enc = split.encoder.session.run(["encoded"], {"scan": scan})[0]
+    args = (split._w, enc, goal, split.layers, split.heads, split.ffn, split.eps)
+    fast = decoder._decode(*args)
+    slow = decoder._decode.py_func(*args)
+    assert float(np.max(np.abs(fast - slow))) < 1e-6
+
+
+def test_a_tampered_split_form_is_refused(tmp_path):
+    pt = _copy_model(tmp_path)
+    data = bytearray((tmp_path / "lics.runtime.npz").read_bytes())
+    data[len(data) // 2] ^= 0x01
+    (tmp_path / "lics.runtime.npz").write_bytes(bytes(data))
+    with pytest.raises(ArtifactError, match=r"lics.runtime.npz does not match its manifest .*tampered network; "
+                                            r"refusing it\. Re-export the genuine model with `lics export"):
+        load_runtime_model(pt)
+
+
+def test_a_split_form_that_does_not_fit_its_manifest_is_refused(tmp_path):
+    pt = _copy_model(tmp_path)
+    man_path = tmp_path / "lics.runtime.json"
+    man = json.loads(man_path.read_text())
+    man["split"]["ffn"] = 128
+    man_path.write_text(json.dumps(man))
+    with pytest.raises(ArtifactError, match=r"lics.runtime.npz: the split run-time file does not fit its manifest: "
+                                            r"dec0.fc1.w \(256, 32\) \(expected \(128, 32\)\)"):
+        load_runtime_model(pt)
+
+
+def test_without_the_split_file_or_numba_the_complete_graph_runs(tmp_path, monkeypatch, caplog):
+    import logging
+
+    from lics.inference import decoder
+
+    pt = _copy_model(tmp_path)
+    os.unlink(str(tmp_path / "lics.runtime.npz"))
+    with caplog.at_level(logging.WARNING, logger="lics.inference.artifact"):
+        _, runner = load_runtime_model(pt)
+    assert runner.name == "onnx"
+    assert "lics.runtime.npz is missing" in caplog.text and "lics export --model" in caplog.text
+    pt = _copy_model(tmp_path)
+    monkeypatch.setattr(decoder, "numba", None)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="lics.inference.artifact"):
+        _, runner = load_runtime_model(pt)
+    assert runner.name == "onnx" and "numba is not installed" in caplog.text

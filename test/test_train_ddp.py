@@ -37,7 +37,7 @@ def test_two_processes_match_one_process_with_the_same_global_batch(tmp_path, ca
     assert h2["train_loss"] == pytest.approx(h1["train_loss"], rel=LOSS_RTOL)
     assert h2["val_loss"] == pytest.approx(h1["val_loss"], rel=LOSS_RTOL)
     written = sorted(os.listdir(ddp_out.parent))  # one set of files: rank 1 wrote nothing beside rank 0
-    assert written == ["m.last.pt", "m.log.json", "m.loss.png", "m.onnx", "m.pt", "m.runtime.json"]
+    assert written == ["m.last.pt", "m.log.json", "m.loss.png", "m.onnx", "m.pt", "m.runtime.json", "m.runtime.npz"]
 
 
 def test_shards_cover_a_batch_once_and_bad_env_is_an_error(monkeypatch):

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import io
 import math
+import threading
 from typing import Any, Dict, List, Mapping, Tuple
 
 import numpy as np
@@ -156,7 +157,7 @@ def _axpy_cols(w: np.ndarray, o: int, x: np.ndarray, n_out: int, n_in: int, out:
 
 def _decode(w: np.ndarray, enc: np.ndarray, goal: np.ndarray, layers: int, heads: int, ffn: int,
             eps: float) -> np.ndarray:
-    """The decoder on the encoder's output ``enc`` (N, d) and the goal (2,): the action (1, 2), float32."""
+    """The decoder on the encoder's output ``enc`` (N, d) and the goal (1, 2): the action (1, 2), float32."""
     n, d = enc.shape
     mem = np.empty((n, d), np.float32)
     for j in range(n):  # memory = enc_norm(enc)
@@ -176,7 +177,7 @@ def _decode(w: np.ndarray, enc: np.ndarray, goal: np.ndarray, layers: int, heads
     ge = w[o:o + 2 * d].reshape(d, 2)
     gb = w[o + 2 * d:o + 3 * d]
     for i in range(d):  # goal_embed
-        q[i] = ge[i, 0] * goal[0] + ge[i, 1] * goal[1] + gb[i]
+        q[i] = ge[i, 0] * goal[0, 0] + ge[i, 1] * goal[0, 1] + gb[i]
     o += 3 * d
     for _ in range(layers):
         o = _layer_norm(q, w, o, d, eps, hq)
@@ -234,10 +235,13 @@ def _decode(w: np.ndarray, enc: np.ndarray, goal: np.ndarray, layers: int, heads
 
 
 if numba is not None:
-    _layer_norm = numba.njit(cache=True, nogil=True, fastmath=True, inline="always")(_layer_norm)
-    _dot_rows = numba.njit(cache=True, nogil=True, fastmath=True, inline="always")(_dot_rows)
-    _axpy_cols = numba.njit(cache=True, nogil=True, fastmath=True, inline="always")(_axpy_cols)
-    _decode = numba.njit(cache=True, nogil=True, fastmath=True)(_decode)
+    # fastmath's reordering (vectorised sums) but not its "no NaN / inf" assumptions: a network with NaN weights
+    # must give a NaN action (which the policy stops on), and numpy's division rules instead of Python's
+    _opts = {"cache": True, "nogil": True, "fastmath": {"reassoc", "contract", "nsz", "arcp"}, "error_model": "numpy"}
+    _layer_norm = numba.njit(inline="always", **_opts)(_layer_norm)
+    _dot_rows = numba.njit(inline="always", **_opts)(_dot_rows)
+    _axpy_cols = numba.njit(inline="always", **_opts)(_axpy_cols)
+    _decode = numba.njit(**_opts)(_decode)
 
 
 class SplitRunner(Batch1Mixin):
@@ -265,13 +269,31 @@ class SplitRunner(Batch1Mixin):
         except (KeyError, TypeError, ValueError) as exc:
             raise RunnerError("the split entry's dimensions are invalid (%s)" % exc) from None
         encoder, self._w, self.eps = read_split(data, self.layers, d, self.heads, self.ffn)
-        self.encoder = OnnxRunner(encoder, threads=threads, inputs=("scan",), output=ENCODER_OUTPUT)
-        self._session = self.encoder.session
-        self._out = [ENCODER_OUTPUT]
         if not (math.isfinite(self.eps) and self.eps > 0):
             raise RunnerError("the split run-time file's eps=%r must be > 0" % self.eps)
+        self.encoder = OnnxRunner(encoder, threads=threads, inputs=("scan",), output=ENCODER_OUTPUT)
+        session = self.encoder.session
+        shape_in = session.get_inputs()[0].shape
+        shape_out = session.get_outputs()[0].shape
+        if not all(isinstance(v, int) for v in list(shape_in) + list(shape_out)) or shape_out[1:] != [d]:
+            raise RunnerError("the encoder graph's shapes %s -> %s are not (1, H) -> (N, %d)" % (shape_in, shape_out, d))
+        # bound buffers: each call copies the scan in and the kernel reads the encoder's output in place (no
+        # arrays made per call); the lock keeps calls from several threads off each other's buffers
+        self._scan = np.zeros(shape_in, np.float32)
+        self._enc = np.zeros(shape_out, np.float32)
+        import onnxruntime as ort  # OnnxRunner has imported it
+
+        self._binding = session.io_binding()
+        self._binding.bind_ortvalue_input("scan", ort.OrtValue.ortvalue_from_numpy(self._scan))
+        self._binding.bind_ortvalue_output(ENCODER_OUTPUT, ort.OrtValue.ortvalue_from_numpy(self._enc))
+        self._session = session
+        self._lock = threading.Lock()
 
     def _one(self, scan: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        enc = self._session.run(self._out, {"scan": scan})[0]
-        return _decode(self._w, enc, np.ascontiguousarray(goal[0], dtype=np.float32), self.layers, self.heads,
-                       self.ffn, self.eps)
+        if scan.shape != self._scan.shape:
+            raise RunnerError("scan has shape %s, the network takes %s" % (scan.shape, self._scan.shape))
+        goal = np.asarray(goal, dtype=np.float32).reshape(1, 2)
+        with self._lock:
+            np.copyto(self._scan, scan)
+            self._session.run_with_iobinding(self._binding)
+            return _decode(self._w, self._enc, goal, self.layers, self.heads, self.ffn, self.eps)
