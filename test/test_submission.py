@@ -83,7 +83,7 @@ def test_the_pip_line_is_the_run_time_set_the_python38_job_tests():
 
 def test_the_definition_checks_the_shipped_model_without_torch():
     assert "make_policy('lics')" in _post()
-    for suffix in (".pt", ".onnx", ".runtime.json"):
+    for suffix in (".pt", ".onnx", ".runtime.json", ".runtime.npz"):
         assert (ROOT / "models" / ("lics" + suffix)).is_file()
 
 

@@ -5,6 +5,8 @@ and the development venv (Python 3.11, today's pins). Writes one JSON document.
 Each interpreter runs ``lics bench`` with identical arguments (generated BARN-method worlds, the same trial
 seeds), then the result lines are compared trial by trial; the network's outputs on the manifest's probe
 inputs are compared too (onnxruntime 1.19 vs 1.32, numpy 1.24 vs 2.4), which is where any divergence starts.
+The 3.8 interpreter runs the ``lics`` installed in its environment (reinstall it after changing the code:
+``build/py38/bin/pip install --no-deps --no-build-isolation .``).
 
 Example::
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 from typing import Dict, List
@@ -34,6 +37,7 @@ PROBE = (
 
 
 def _bench(python: str, out: str, args: List[str]) -> List[Dict[str, object]]:
+    shutil.rmtree(out, ignore_errors=True)  # lics bench resumes from an earlier trials.jsonl: start afresh
     cmd = [python, "-m", "lics.cli", "bench", "--out", out, "--no-progress"] + args
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     subprocess.run(cmd, cwd=ROOT, env=env, check=True)

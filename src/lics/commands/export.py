@@ -2,7 +2,8 @@
 
 ``--onnx`` (the default) writes the run-time artifact: ``NAME.onnx`` and its manifest ``NAME.runtime.json``
 (architecture, input spec, action scales, the sha256 of the ONNX bytes and of the checkpoint, probe outputs),
-which the torch-free run time (``LicsPolicy``, ``lics_node``) loads and verifies.
+which the torch-free run time (``LicsPolicy``, ``lics_node``) loads and verifies, and for a pre-norm Transformer
+the split form ``NAME.runtime.npz`` that the run time prefers (:mod:`lics.inference.decoder`).
 Inputs: ``scan`` (B, H) float32 cleaned ranges in metres,
 ``goal`` (B, 2) float32 unit vector; output ``action`` (B, 2) normalised (v, ω) (multiply by the checkpoint's
 action scales).
@@ -27,8 +28,8 @@ EXAMPLES = """
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default="models/lics.pt", help="checkpoint (default models/lics.pt)")
     parser.add_argument("--onnx", nargs="?", const="", default=None, metavar="PATH",
-                        help="write the run-time artifact: ONNX + NAME.runtime.json "
-                             "(default path: the checkpoint's with .onnx)")
+                        help="write the run-time artifact: ONNX + NAME.runtime.json (+ NAME.runtime.npz, the "
+                             "split form of a pre-norm Transformer; default path: the checkpoint's with .onnx)")
     parser.add_argument("--torchscript", nargs="?", const="", default=None, metavar="PATH",
                         help="write frozen TorchScript (default path: the checkpoint's with .ts)")
     parser.add_argument("--dynamic-batch", action="store_true",

@@ -6,6 +6,8 @@
 - ``lics_act_us_p50`` / ``_p99``: the whole ``LicsPolicy.act()`` as shipped (input, network, escape memory, stall
   recovery and its blind-side memory), µs, timed inside closed-loop trials of the shipped model on generated
   BARN-method worlds (A* plan, 1.4 m/s), where the robot moves and the memories grow as on a robot.
+- ``lics_network_us_p50_split`` / ``_complete``: the network alone (one runner call) on the same inputs, in the
+  split form (:mod:`lics.inference.decoder`, what the shipped artifact runs) and as the complete graph.
 - ``..._cpu_us_p50``: the same in CPU time of the calling thread (``time.thread_time``), which a busy machine
   disturbs much less than wall time; ``runtime_loadavg_1min`` says how busy it was.
 - ``runtime_python``, ``runtime_numpy``, ``runtime_onnxruntime``: the versions they were measured with.
@@ -86,6 +88,22 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
                 runner.run(x.scan.reshape(1, -1), x.goal.reshape(1, 2))
             feat_us.append((time.perf_counter() - t) * 1e6)
             feat_cpu.append((time.thread_time() - c) * 1e6)
+    # the network alone on the same inputs: the shipped runner (the split form when the artifact has one) and
+    # the complete graph, in interleaved rounds
+    from lics.inference.artifact import load_runtime_model
+
+    inputs = [x for x in (model_input(o.scan.ranges, o.scan.spec.range_min, o.scan.spec.range_max, o.plan, o.pose,
+                                      spec) for o in observations) if x.valid]
+    runners = {"split" if runner.name == "onnx+numba" else "complete": runner}
+    runners.setdefault("complete", load_runtime_model(model, split=False)[1])
+    net_us: Dict[str, List[float]] = {k: [] for k in runners}
+    for _ in range(1 if quick else 3):
+        for name, r in runners.items():
+            for x in inputs:
+                s, g = x.scan.reshape(1, -1), x.goal.reshape(1, 2)
+                t = time.perf_counter()
+                r.run(s, g)
+                net_us[name].append((time.perf_counter() - t) * 1e6)
     f = np.asarray(feat_us)
     a = np.asarray(act_us)
     return {
@@ -96,6 +114,7 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
         "lics_features_infer_cpu_us_p50": round(float(np.median(feat_cpu)), 1),
         "lics_act_cpu_us_p50": round(float(np.median(act_cpu)), 1),
         "lics_act_steps": int(a.size),
+        **{"lics_network_us_p50_%s" % k: round(float(np.median(v)), 1) for k, v in net_us.items()},
         "runtime_loadavg_1min": round(os.getloadavg()[0], 2),
         "lics_runtime_backend": inner.backend,
         "runtime_python": platform.python_version(),

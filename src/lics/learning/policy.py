@@ -1,7 +1,8 @@
 """``LicsPolicy``: the learned local planner behind the :class:`lics.policies.Policy` protocol.
 
 Built from a model path alone (``models/NAME.pt``): by default from its run-time artifact, ``NAME.onnx`` +
-``NAME.runtime.json`` (:mod:`lics.inference.artifact`, verified at load, no torch), which says which network it
+``NAME.runtime.json`` (+ its split form ``NAME.runtime.npz``; :mod:`lics.inference.artifact`, verified at load, no
+torch), which says which network it
 is, how many beams it takes, the laser clip and lookahead it was trained with, and the action scales; the torch
 back-ends (``backend=torch`` / ``torchscript``) load the ``.pt`` itself. ``act()`` builds the input with the
 same code as the dataset (:func:`lics.data.features.model_input`), runs the network, de-normalises by the
@@ -249,8 +250,9 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         max_v: the trial's speed limit, m/s.
         max_w: the trial's turn-rate limit, rad/s.
         model: checkpoint path.
-        backend: ``auto`` or ``onnx`` (the run-time artifact ``NAME.onnx`` + ``NAME.runtime.json``, onnxruntime,
-            no torch), ``torchscript`` or ``torch`` (the ``.pt`` with torch).
+        backend: ``auto`` or ``onnx`` (the run-time artifact ``NAME.onnx`` + ``NAME.runtime.json``, in its split
+            form ``NAME.runtime.npz`` when there is one; onnxruntime and numba, no torch), ``torchscript`` or
+            ``torch`` (the ``.pt`` with torch).
         lookahead: override of the checkpoint's L, m.
         action_mode: ``clip`` or ``scale`` (see :class:`LicsPolicy`).
         arch: when given, the checkpoint must be of this architecture.

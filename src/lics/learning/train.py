@@ -440,7 +440,8 @@ def _train(ds: DemoDataset, paths: Dict[str, str], mc: ModelConfig, spec: InputS
     distributed.barrier(dctx)
     if main and not os.path.exists(paths["best"]):
         raise CheckpointError("%s was not written" % paths["best"])
-    # the run time (robot, node, benchmarks) loads NAME.onnx + NAME.runtime.json: keep them in step with NAME.pt
+    # the run time (robot, node, benchmarks) loads NAME.onnx + NAME.runtime.json (+ NAME.runtime.npz): keep them
+    # in step with NAME.pt
     if main:  # rank 0 alone writes files
         from lics.learning.export import ExportError, export_runtime
 
