@@ -261,3 +261,33 @@ def test_without_the_split_file_or_numba_the_complete_graph_runs(tmp_path, monke
     with caplog.at_level(logging.WARNING, logger="lics.inference.artifact"):
         _, runner = load_runtime_model(pt)
     assert runner.name == "onnx" and "numba is not installed" in caplog.text
+
+
+def test_the_split_runner_is_safe_to_share_between_threads():
+    """One runner (the policy cache shares it) called from several threads at once: each call gets its own
+    answer, and a scan of the wrong size is an error that names both shapes."""
+    import threading
+
+    from lics.inference.runners import RunnerError
+
+    _, split = load_runtime_model(str(MODEL))
+    rng = np.random.default_rng(9)
+    scans = (rng.random((8, 1, 720)) * 5.0).astype(np.float32)
+    goal = np.array([[0.6, 0.8]], np.float32)
+    want = [split.run(s, goal) for s in scans]
+    bad = []
+
+    def work(k):
+        for i in range(200):
+            j = (i + k) % 8
+            if not np.array_equal(split.run(scans[j], goal), want[j]):
+                bad.append(j)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert bad == []
+    with pytest.raises(RunnerError, match=r"scan has shape \(1, 360\), the network takes \(1, 720\)"):
+        split.run(np.ones((1, 360), np.float32), goal)

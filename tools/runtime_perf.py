@@ -3,7 +3,7 @@
 
 Runs ``lics perf --json --only lics.inference.perf`` alternately under the development interpreter (this one) and
 a Python 3.8 interpreter with the run-time floor set (the venv of ``make test``'s 3.8 job, no torch), and writes
-every run plus, per interpreter, the median and range of each ``*_us_p50`` metric. A single run on a shared
+every run plus, per interpreter, the median and range of each ``*_us_p50*`` metric. A single run on a shared
 machine can be 1.5x off; compare medians.
 
 Example::
@@ -35,7 +35,7 @@ def _run(python: str, src_path: bool) -> Dict[str, Any]:
 
 
 def _summary(runs: List[Dict[str, Any]]) -> Dict[str, Any]:
-    keys = sorted(k for k in runs[0] if k.endswith("_us_p50"))
+    keys = sorted(k for k in runs[0] if "_us_p50" in k)
     out: Dict[str, Any] = {}
     for k in keys:
         v = sorted(float(r[k]) for r in runs if k in r)
