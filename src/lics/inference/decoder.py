@@ -6,21 +6,23 @@ Written as one numba kernel it costs a third of that; the encoder (36 tokens, 2.
 large matrix products) stays in onnxruntime, whose kernels are faster than anything written here.
 
 ``lics export`` writes the form as ``NAME.runtime.npz`` beside ``NAME.onnx`` (the complete network, which stays
-the portable artifact and the fallback): the encoder graph's bytes (``encoder.onnx``: inputs ``scan`` (1, H);
+the portable artifact and the fallback): the encoder graph's bytes (``encoder.onnx``: input ``scan`` (1, H);
 output ``encoded`` (N, d), the residual stream after the last encoder block, before its LayerNorm) and the
-decoder's folded weights as float32 arrays in PyTorch's ``(out, in)`` convention:
+decoder's own weights as float32 arrays in PyTorch's ``(out, in)`` convention, keyed by module:
 
 ``enc_norm.g`` / ``.b``, ``goal_embed.w`` (d, 2) / ``.b``; per decoder layer ``dec{i}.``: ``norm1.g`` / ``.b``,
-``qk.w`` (heads d, d) / ``.b`` (the query projection folded into each head's key projection, scaled),
-``proj.w`` (d, heads d) / ``.b`` (each head's value projection folded into the output projection),
-``norm2.g`` / ``.b``, ``fc1.w`` (F, d) / ``.b``, ``fc2.w`` (d, F) / ``.b``; then ``dec_norm.g`` / ``.b`` and
-``head.w`` (2, d) / ``.b``; ``eps`` (the LayerNorms' epsilon, one for all).
+``q.w`` (d, d) / ``.b``, ``kv.w`` (2d, d) / ``.b`` (keys, then values), ``out.w`` (d, d) / ``.b``, ``norm2.g`` /
+``.b``, ``fc1.w`` (F, d) / ``.b``, ``fc2.w`` (d, F) / ``.b``; then ``dec_norm.g`` / ``.b`` and ``head.w`` (2, d) /
+``.b``; ``eps`` (the LayerNorms' epsilon, one for all).
 
-The fold is the one of the complete graph (:mod:`lics.learning.onnx_graph`): per head the query ``q_h`` is matched
-against the memory itself through ``q_h Wk_h`` (the key bias drops out of the softmax) and the weighted memory
-goes through ``Wv_h Wo_h`` (the weights sum to 1, so the value bias becomes a constant). The manifest records the
-file's sha256 and the dimensions; :func:`lics.inference.artifact.load_runtime_model` verifies it and checks the
-probes on it like on the complete graph.
+The kernel never projects the memory to keys and values (:mod:`lics.learning.onnx_graph` does the same in the
+complete graph, with the projections folded into its weights): per head the scaled query ``q_h`` becomes
+``q_h Wk_h`` and is matched against the memory itself (the key bias adds the same to every score and drops out of
+the softmax), and the softmax-weighted memory goes through ``Wv_h`` (the weights sum to 1, so the value bias is
+added once). With the decoder's own weights rather than the folded ones it reads half as many bytes, which is
+what one sample's decoder is bound by. The manifest records the file's sha256 and the dimensions;
+:func:`lics.inference.artifact.load_runtime_model` verifies it and checks the probes on it as on the complete
+graph.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from __future__ import annotations
 import io
 import math
 import threading
+import zipfile
 from typing import Any, Dict, List, Mapping, Tuple
 
 import numpy as np
@@ -37,7 +40,7 @@ try:
 except ImportError:  # pragma: no cover - the run-time set installs numba; without it the complete graph runs
     numba = None
 
-from lics.inference.runners import Batch1Mixin, RunnerError
+from lics.inference.runners import Batch1Mixin, OnnxRunner, RunnerError
 
 __all__ = ["ENCODER_KEY", "SplitRunner", "decoder_keys", "numba_available", "read_split", "write_split"]
 
@@ -92,7 +95,7 @@ def read_split(data: bytes, layers: int, d: int, heads: int, ffn: int) -> Tuple[
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise RunnerError("not a split run-time file (%s)" % exc) from None
     shapes = _shapes(layers, d, heads, ffn)
     missing = [k for k in [ENCODER_KEY, "eps"] + decoder_keys(layers) if k not in arrays]
@@ -260,14 +263,15 @@ class SplitRunner(Batch1Mixin):
     batch1 = True
 
     def __init__(self, data: bytes, dims: Mapping[str, Any], threads: int = 1) -> None:
-        from lics.inference.runners import OnnxRunner
-
         if numba is None:
             raise RunnerError("numba is not installed: pip install 'numba>=0.58.1'")
         try:
             self.layers, d, self.heads, self.ffn = (int(dims[k]) for k in ("layers", "d_model", "heads", "ffn"))
         except (KeyError, TypeError, ValueError) as exc:
             raise RunnerError("the split entry's dimensions are invalid (%s)" % exc) from None
+        if min(self.layers, d, self.heads, self.ffn) < 1 or d % self.heads:
+            raise RunnerError("the split entry's dimensions layers=%d, d_model=%d, heads=%d, ffn=%d are not a "
+                              "network's (all >= 1, heads dividing d_model)" % (self.layers, d, self.heads, self.ffn))
         encoder, self._w, self.eps = read_split(data, self.layers, d, self.heads, self.ffn)
         if not (math.isfinite(self.eps) and self.eps > 0):
             raise RunnerError("the split run-time file's eps=%r must be > 0" % self.eps)
@@ -276,7 +280,8 @@ class SplitRunner(Batch1Mixin):
         shape_in = session.get_inputs()[0].shape
         shape_out = session.get_outputs()[0].shape
         if not all(isinstance(v, int) for v in list(shape_in) + list(shape_out)) or shape_out[1:] != [d]:
-            raise RunnerError("the encoder graph's shapes %s -> %s are not (1, H) -> (N, %d)" % (shape_in, shape_out, d))
+            raise RunnerError("the encoder graph's shapes %s -> %s are not (1, H) -> (N, %d)"
+                              % (shape_in, shape_out, d))
         # bound buffers: each call copies the scan in and the kernel reads the encoder's output in place (no
         # arrays made per call); the lock keeps calls from several threads off each other's buffers
         self._scan = np.zeros(shape_in, np.float32)

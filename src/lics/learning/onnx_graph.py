@@ -252,8 +252,8 @@ def build(model: nn.Module, encoder_only: bool = False) -> bytes:
     flat = g.const("context_flat", [1, h * d], i64)
     for i, blk in enumerate(dec):
         pre = "dec%d." % i
-        qk = g.node("Gemm", [hq, g.const(pre + "qk.w", folded[pre + "qk.w"]), g.const(pre + "qk.b", folded[pre + "qk.b"])],
-                    [pre + "qk"], transB=1)
+        qk_w, qk_b = g.const(pre + "qk.w", folded[pre + "qk.w"]), g.const(pre + "qk.b", folded[pre + "qk.b"])
+        qk = g.node("Gemm", [hq, qk_w, qk_b], [pre + "qk"], transB=1)
         qk = g.node("Reshape", [qk, per_head], [pre + "qk.heads"])  # (h, d)
         sc = g.node("Gemm", [qk, memory], [pre + "scores"], transB=1)  # (h, N)
         sc = g.node("Softmax", [sc], [pre + "att.p"], axis=-1)
