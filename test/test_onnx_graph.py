@@ -20,6 +20,13 @@ from lics.learning import export, onnx_graph
 from lics.learning.checkpoint import save_checkpoint
 from lics.learning.models import ModelConfig, build_model
 
+SHAPES = [  # network shapes every graph form is checked on
+    {},
+    {"heads": 2, "enc_layers": 1, "dec_layers": 1},
+    {"heads": 8, "d_model": 64, "ffn": 128, "enc_layers": 2, "dec_layers": 2},
+    {"beams": 360, "patches": 24, "laser_clip": 8.0},
+]
+
 
 def _model(seed=0, **cfg):
     """A network whose every weight (LayerNorms and the positional embedding included) is random."""
@@ -44,12 +51,7 @@ def _ops(data: bytes):
     return {(n.domain, n.op_type) for n in onnx.load_from_string(data).graph.node}
 
 
-@pytest.mark.parametrize("cfg", [
-    {},
-    {"heads": 2, "enc_layers": 1, "dec_layers": 1},
-    {"heads": 8, "d_model": 64, "ffn": 128, "enc_layers": 2, "dec_layers": 2},
-    {"beams": 360, "patches": 24, "laser_clip": 8.0},
-])
+@pytest.mark.parametrize("cfg", SHAPES)
 def test_contrib_graph_agrees_with_eager_torch(cfg):
     model = _model(**cfg)
     beams = model.cfg.beams
@@ -135,12 +137,7 @@ def test_a_contrib_graph_that_disagrees_falls_back_to_the_traced_one(tmp_path, m
 
 
 # ------------------------------------------------------------------------------ the split run-time form ---
-@pytest.mark.parametrize("cfg", [
-    {},
-    {"heads": 2, "enc_layers": 1, "dec_layers": 1},
-    {"heads": 8, "d_model": 64, "ffn": 128, "enc_layers": 2, "dec_layers": 2},
-    {"beams": 360, "patches": 24, "laser_clip": 8.0},
-])
+@pytest.mark.parametrize("cfg", SHAPES)
 def test_split_form_agrees_with_eager_torch(cfg):
     """The encoder graph (onnxruntime) + the decoder kernel (numba) compute what eager torch does."""
     from lics.inference.decoder import SplitRunner, write_split

@@ -235,16 +235,7 @@ def load_runtime_model(model: str, expect_arch: Optional[str] = None, threads: i
         raise ArtifactError("%s is a %r model, expected architecture %r" % (man_path, desc.arch, expect_arch))
     if not os.path.exists(onnx_path):
         raise ArtifactError("%s is missing (named by %s); run `%s`" % (onnx_path, man_path, export_command(model)))
-    with open(onnx_path, "rb") as f:
-        data = f.read()
-    recorded = str(man["onnx"].get("sha256", ""))
-    actual = hashlib.sha256(data).hexdigest()
-    if actual != recorded:
-        raise ArtifactError(
-            "%s does not match its manifest %s (sha256 %s..., recorded %s...): a replaced or tampered network; "
-            "refusing it. Re-export the genuine model with `%s`"
-            % (onnx_path, man_path, actual[:12], recorded[:12], export_command(model))
-        )
+    data = _read_verified(onnx_path, man["onnx"], man_path, model)
     if os.path.exists(ckpt_path):
         ck_sha = file_sha256(ckpt_path)
         if ck_sha != str(man["checkpoint"].get("sha256", "")):
@@ -262,6 +253,25 @@ def load_runtime_model(model: str, expect_arch: Optional[str] = None, threads: i
         raise ArtifactError("%s: %s" % (onnx_path, exc)) from None
     check_probes(runner, man, onnx_path)
     return desc, runner
+
+
+def _read_verified(path: str, entry: Dict[str, Any], man_path: str, model: str) -> bytes:
+    """The bytes of ``path``, whose sha256 must be the manifest ``entry``'s.
+
+    Raises:
+        ArtifactError: another sha256 (a replaced or tampered file).
+    """
+    with open(path, "rb") as f:
+        data = f.read()
+    recorded = str(entry.get("sha256", ""))
+    actual = hashlib.sha256(data).hexdigest()
+    if actual != recorded:
+        raise ArtifactError(
+            "%s does not match its manifest %s (sha256 %s..., recorded %s...): a replaced or tampered network; "
+            "refusing it. Re-export the genuine model with `%s`"
+            % (path, man_path, actual[:12], recorded[:12], export_command(model))
+        )
+    return data
 
 
 def _split_runner(model: str, man: Dict[str, Any], man_path: str, threads: int) -> Any:
@@ -283,15 +293,7 @@ def _split_runner(model: str, man: Dict[str, Any], man_path: str, threads: int) 
         log.warning("numba is not installed: %s runs the complete graph instead of %s (pip install "
                     "'numba>=0.58.1')", model, path)
         return None
-    with open(path, "rb") as f:
-        data = f.read()
-    recorded = str(man["split"].get("sha256", ""))
-    actual = hashlib.sha256(data).hexdigest()
-    if actual != recorded:
-        raise ArtifactError(
-            "%s does not match its manifest %s (sha256 %s..., recorded %s...): a replaced or tampered network; "
-            "refusing it. Re-export the genuine model with `%s`"
-            % (path, man_path, actual[:12], recorded[:12], export_command(model)))
+    data = _read_verified(path, man["split"], man_path, model)
     try:
         runner = SplitRunner(data, man["split"], threads=threads)
     except RunnerError as exc:
