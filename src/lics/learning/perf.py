@@ -4,7 +4,9 @@
   goal -> normalised action) on one thread with the fastest back-end, µs; ``lics_infer_backend`` names it,
   ``lics_infer_eager_ratio`` is eager torch's p50 divided by it, ``lics_infer_us_p50_<backend>`` gives each.
   Back-ends are timed in interleaved rounds so a busy machine penalises them alike.
-- (the whole ``LicsPolicy.act()`` and features + inference, torch-free: :mod:`lics.inference.perf`.)
+  These are the torch-side back-ends, the ONNX one with the complete graph.
+- (the whole ``LicsPolicy.act()``, features + inference and the network in the split form the run time runs,
+  torch-free: :mod:`lics.inference.perf`, ``lics_network_us_p50_split``.)
 - ``train_samples_per_s``: training throughput of the default Transformer (batch 256, AdamW, dropout, grad
   clipping, all cores), samples/s of wall time, on synthetic data: the median of a few rounds
   (``train_samples_per_s_best`` the fastest round; ``train_loadavg_1min`` the machine's load, because on a
