@@ -22,8 +22,17 @@ def _reference_local(pts: np.ndarray, pose: Pose2D) -> np.ndarray:
     return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1)
 
 
+def _dot2(u: np.ndarray, v: np.ndarray) -> float:
+    """``u @ v`` of two 2-vectors, rounded as IEEE arithmetic rounds it (two products, one sum, no fused
+    multiply-add). The numpy form wrote ``u @ v``, which numpy hands to the BLAS ``ddot``; OpenBLAS picks that
+    kernel per CPU, and some kernels fuse the multiply-add, so the old form's last bit depended on the CPU. The
+    kernel rounds every operation separately, on every CPU; this is the rounding it is held to."""
+    return 0.0 + float(u[0]) * float(v[0]) + float(u[1]) * float(v[1])
+
+
 def _reference_lookahead(local: np.ndarray, lookahead: float) -> Tuple[float, float]:
-    """The numpy walk local_goal used before the kernel, verbatim."""
+    """The numpy walk local_goal used before the kernel, verbatim but for the 2-vector dot products
+    (:func:`_dot2`)."""
     if local.shape[0] == 1:
         return float(local[0, 0]), float(local[0, 1])
     a = local[:-1]
@@ -43,9 +52,9 @@ def _reference_lookahead(local: np.ndarray, lookahead: float) -> Tuple[float, fl
     if math.hypot(p[0], p[1]) >= lookahead:
         return float(p[0]), float(p[1])
     dq = q - p
-    qa = float(dq @ dq)
-    qb = 2.0 * float(p @ dq)
-    qc = float(p @ p) - lookahead * lookahead
+    qa = _dot2(dq, dq)
+    qb = 2.0 * _dot2(p, dq)
+    qc = _dot2(p, p) - lookahead * lookahead
     disc = max(0.0, qb * qb - 4.0 * qa * qc)
     s = (-qb + math.sqrt(disc)) / (2.0 * qa) if qa > 0 else 1.0
     s = min(1.0, max(0.0, s))

@@ -125,7 +125,9 @@ def _lookahead_kernel(pts: np.ndarray, x: float, y: float, c: float, s: float,
     (the caller returns it when it lies beyond L itself) and ``(gx, gy)`` the crossing inside that segment.
     Without one, ``(gx, gy)`` is the plan's last point. Every float operation is the one numpy did element-wise
     in the vectorised form (``0.0 + a*b + c*d`` as einsum sums, numpy's clip and maximum with their NaN rules,
-    argmin's first minimum), so the results are the same to the bit.
+    argmin's first minimum), so the results are the same to the bit. The one exception is the vectorised form's
+    ``u @ v`` of 2-vectors in the circle crossing: numpy hands it to the BLAS ``ddot``, whose kernel (fused
+    multiply-add or not) OpenBLAS picks per CPU; the kernel rounds each product and sum separately on every CPU.
     """
     n = pts.shape[0]
     lx = np.empty(n)
