@@ -4,7 +4,8 @@
 Runs ``lics perf --json --only lics.inference.perf`` alternately under the development interpreter (this one) and
 a Python 3.8 interpreter with the run-time floor set (the venv of ``make test``'s 3.8 job, no torch), and writes
 every run plus, per interpreter, the median and range of each ``*_us_p50*`` metric. A single run on a shared
-machine can be 1.5x off; compare medians.
+machine can be 1.5x off; compare medians. Before each run the tool times a fixed pure-Python loop (``host_loop_ms``,
+the same work every time): how far that moves between runs is how much the host itself drifted.
 
 Example::
 
@@ -20,6 +21,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from typing import Any, Dict, List
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -34,8 +36,17 @@ def _run(python: str, src_path: bool) -> Dict[str, Any]:
     return json.loads(out.stdout)
 
 
+def _host_loop_ms() -> float:
+    """A fixed pure-Python workload (one million multiply-adds), ms: the host's speed at this moment."""
+    t = time.perf_counter()
+    acc = 0
+    for i in range(1000000):
+        acc += i * i
+    return round((time.perf_counter() - t) * 1e3, 1)
+
+
 def _summary(runs: List[Dict[str, Any]]) -> Dict[str, Any]:
-    keys = sorted(k for k in runs[0] if "_us_p50" in k)
+    keys = sorted(k for k in runs[0] if "_us_p50" in k or k == "host_loop_ms")
     out: Dict[str, Any] = {}
     for k in keys:
         v = sorted(float(r[k]) for r in runs if k in r)
@@ -55,18 +66,22 @@ def main(argv: List[str] = None) -> int:
     runs: Dict[str, List[Dict[str, Any]]] = {"py311": [], "py38": []}
     for i in range(args.runs):
         for name, python, src in (("py311", sys.executable, False), ("py38", args.py38, True)):
+            host = _host_loop_ms()
             r = _run(python, src)
+            r["host_loop_ms"] = host
             runs[name].append(r)
-            print("run %d %s: features+infer %.1f us, act %.1f us, network %s us (load %.2f)"
+            print("run %d %s: features+infer %.1f us, act %.1f us, network %s us (load %.2f, host loop %.1f ms)"
                   % (i + 1, name, r["lics_features_infer_us_p50"], r["lics_act_us_p50"],
                      r.get("lics_network_us_p50_split", r.get("lics_network_us_p50_complete")),
-                     r["runtime_loadavg_1min"]), flush=True)
+                     r["runtime_loadavg_1min"], host), flush=True)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     doc = {
         "command": "tools/runtime_perf.py --py38 %s --runs %d" % (args.py38, args.runs),
         "command_py311": " ".join([os.path.relpath(sys.executable, ROOT)] + PERF),
         "command_py38": "PYTHONPATH=src %s %s" % (args.py38, " ".join(PERF)),
         "commit": commit.stdout.strip() or None,
+        "cpu": runs["py311"][0].get("runtime_cpu"),
+        "cpus": runs["py311"][0].get("runtime_cpus"),
         "date": datetime.date.today().isoformat(),
         "summary": {k: _summary(v) for k, v in runs.items()},
         "runs": runs,
