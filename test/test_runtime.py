@@ -296,9 +296,10 @@ def test_the_split_runner_is_safe_to_share_between_threads():
 def test_lics_perf_measures_the_shipped_run_time():
     """``lics perf --only lics.inference.perf`` (quick): every cost it reports, on the shipped split form, with the
     versions and the processor it was measured on (the numbers themselves belong to ``lics perf``, not here)."""
-    from lics.inference import perf
+    from lics.commands.perf import measure_all
 
-    r = perf.measure(quick=True, model=str(MODEL))
+    r = measure_all(quick=True, modules=["lics.inference.perf"], model=str(MODEL))
+    assert r["modules"] == ["lics.inference.perf"], r
     assert r["lics_runtime_backend"] == "onnx+numba"
     for k in ("lics_features_infer_us_p50", "lics_features_infer_us_p99", "lics_act_us_p50", "lics_act_us_p99",
               "lics_features_infer_cpu_us_p50", "lics_act_cpu_us_p50", "lics_network_us_p50_split",
@@ -308,6 +309,6 @@ def test_lics_perf_measures_the_shipped_run_time():
     assert r["lics_act_steps"] > 50
     assert r["runtime_python"] == "%d.%d.%d" % sys.version_info[:3]
     assert r["runtime_numpy"] == np.__version__
-    assert isinstance(r["runtime_cpu"], str) and r["runtime_cpu"]
-    assert isinstance(r["runtime_cpus"], int) and r["runtime_cpus"] >= 1
+    assert isinstance(r["cpu"], str) and r["cpu"]
+    assert isinstance(r["cpu_count"], int) and r["cpu_count"] >= 1
     json.dumps(r)  # what lics perf --json prints

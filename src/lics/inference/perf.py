@@ -10,8 +10,8 @@
   split form (:mod:`lics.inference.decoder`, what the shipped artifact runs) and as the complete graph.
 - ``..._cpu_us_p50``: the same in CPU time of the calling thread (``time.thread_time``), which a busy machine
   disturbs much less than wall time; ``runtime_loadavg_1min`` says how busy it was.
-- ``runtime_python``, ``runtime_numpy``, ``runtime_onnxruntime``: the versions they were measured with;
-  ``runtime_cpu`` / ``runtime_cpus``: the processor's model name and the CPUs this process may run on.
+- ``runtime_python``, ``runtime_numpy``, ``runtime_onnxruntime``: the versions they were measured with (``lics
+  perf`` adds the processor, ``cpu`` and ``cpu_count``).
 
 Targets: features + inference ≤ 200 µs, act() ≤ 700 µs (p50, one thread).
 """
@@ -28,25 +28,6 @@ import numpy as np
 __all__ = ["measure"]
 
 WORLD_SEEDS = (11, 12, 13)
-
-
-def _cpu_model() -> str:
-    """The processor's model name (``/proc/cpuinfo`` on Linux, else what ``platform`` knows)."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def _cpu_count() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
 
 
 class _Timed:
@@ -140,6 +121,4 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
         "runtime_python": platform.python_version(),
         "runtime_numpy": np.__version__,
         "runtime_onnxruntime": onnxruntime.__version__,
-        "runtime_cpu": _cpu_model(),
-        "runtime_cpus": _cpu_count(),
     }
