@@ -307,8 +307,33 @@ def test_lics_perf_measures_the_shipped_run_time():
         assert isinstance(r[k], float) and 0 < r[k] < 1e6, (k, r[k])
     assert r["lics_features_infer_us_p50"] <= r["lics_features_infer_us_p99"]
     assert r["lics_act_steps"] > 50
+    for k in ("lics_features_infer_us_p50_fast_host", "lics_act_us_p50_fast_host"):  # the same costs, fast host
+        assert isinstance(r[k], float) and 0 < r[k] < 1e6, (k, r[k])
+    assert 0 < r["host_probe_ms_p25"] <= r["host_probe_ms_p50"] <= r["host_probe_ms_p75"]
+    assert r["host_probe_count"] >= r["lics_act_steps"] // 25
     assert r["runtime_python"] == "%d.%d.%d" % sys.version_info[:3]
     assert r["runtime_numpy"] == np.__version__
     assert isinstance(r["cpu"], str) and r["cpu"]
     assert isinstance(r["cpu_count"], int) and r["cpu_count"] >= 1
     json.dumps(r)  # what lics perf --json prints
+
+
+def test_fast_host_p50_takes_the_blocks_of_the_fastest_probes():
+    """The blocks are chosen by their probe alone: the samples of the fastest quartile of probes, whatever the
+    samples' own values; a block without its probe, or samples without blocks, are refused."""
+    from lics.inference.perf import HostProbe, fast_host_p50
+
+    # 8 blocks of 3 samples; blocks 1 and 6 (the two fastest probes) hold 10s, the slow blocks 20s, except that
+    # block 3 (a slow probe) holds the smallest samples of all, which must not be picked
+    probe = [2.0, 1.0, 2.1, 2.2, 1.9, 2.3, 1.1, 2.4]
+    values = {1: 10.0, 6: 11.0, 3: 1.0}
+    blocks = [b for b in range(8) for _ in range(3)]
+    us = [values.get(b, 20.0) for b in blocks]
+    assert fast_host_p50(us, blocks, probe) == 10.5
+    assert fast_host_p50([], [], probe) is None
+    with pytest.raises(ValueError, match="3 samples but 2 block indices"):
+        fast_host_p50([1.0, 2.0, 3.0], [0, 0], probe)
+    with pytest.raises(ValueError, match="block indices run 0..8 but there are 8 probes"):
+        fast_host_p50([1.0, 2.0], [0, 8], probe)
+    p = HostProbe()
+    assert p() > 0 and len(p.ms) == 1

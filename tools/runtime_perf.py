@@ -5,7 +5,9 @@ Runs ``lics perf --json --only lics.inference.perf`` alternately under the devel
 a Python 3.8 interpreter with the run-time floor set (the venv of ``make test``'s 3.8 job, no torch), and writes
 every run plus, per interpreter, the median and range of each ``*_us_p50*`` metric. A single run on a shared
 machine can be 1.5x off; compare medians. Before each run the tool times a fixed pure-Python loop (``host_loop_ms``,
-the same work every time): how far that moves between runs is how much the host itself drifted.
+the same work every time): how far that moves between runs is how much the host itself drifted. Within a run,
+``lics perf`` pairs every block of timed calls with a host probe and reports the costs at the host's fastest too
+(``*_us_p50_fast_host``, :mod:`lics.inference.perf`).
 
 Example::
 
@@ -46,7 +48,7 @@ def _host_loop_ms() -> float:
 
 
 def _summary(runs: List[Dict[str, Any]]) -> Dict[str, Any]:
-    keys = sorted(k for k in runs[0] if "_us_p50" in k or k == "host_loop_ms")
+    keys = sorted(k for k in runs[0] if "_us_p50" in k or k == "host_loop_ms" or k.startswith("host_probe_ms"))
     out: Dict[str, Any] = {}
     for k in keys:
         v = sorted(float(r[k]) for r in runs if k in r)
@@ -70,10 +72,13 @@ def main(argv: List[str] = None) -> int:
             r = _run(python, src)
             r["host_loop_ms"] = host
             runs[name].append(r)
-            print("run %d %s: features+infer %.1f us, act %.1f us, network %s us (load %.2f, host loop %.1f ms)"
-                  % (i + 1, name, r["lics_features_infer_us_p50"], r["lics_act_us_p50"],
+            print("run %d %s: features+infer %.1f us (fast host %s), act %.1f us (fast host %s), network %s us "
+                  "(load %.2f, host loop %.1f ms, probe p25-p75 %s-%s ms)"
+                  % (i + 1, name, r["lics_features_infer_us_p50"], r.get("lics_features_infer_us_p50_fast_host"),
+                     r["lics_act_us_p50"], r.get("lics_act_us_p50_fast_host"),
                      r.get("lics_network_us_p50_split", r.get("lics_network_us_p50_complete")),
-                     r["runtime_loadavg_1min"], host), flush=True)
+                     r["runtime_loadavg_1min"], host, r.get("host_probe_ms_p25"), r.get("host_probe_ms_p75")),
+                  flush=True)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     doc = {
         "command": "tools/runtime_perf.py --py38 %s --runs %d" % (args.py38, args.runs),

@@ -10,6 +10,14 @@
   split form (:mod:`lics.inference.decoder`, what the shipped artifact runs) and as the complete graph.
 - ``..._cpu_us_p50``: the same in CPU time of the calling thread (``time.thread_time``), which a busy machine
   disturbs much less than wall time; ``runtime_loadavg_1min`` says how busy it was.
+- ``lics_features_infer_us_p50_fast_host`` / ``lics_act_us_p50_fast_host``: the same p50s over the calls timed
+  while the host ran at its fastest. The calls are timed in blocks of :data:`PROBE_EVERY`; after each block a fixed
+  workload of the same kind (:class:`HostProbe`: small float32 matrix products and Python-level arithmetic, about
+  1 ms) is timed, and these p50s take the blocks whose probe fell in the fastest quartile of that metric's
+  blocks. The blocks are chosen by the probe alone, never by the times measured. On a shared virtual machine a
+  neighbour on the same physical core can slow both by 1.5x from one second to the next; these say what the run
+  time costs on a core it has to itself, as on a robot's computer. ``host_probe_ms_p25`` / ``_p50`` / ``_p75``:
+  the probe's spread over the run (one host at one speed gives p75 / p25 near 1).
 - ``runtime_python``, ``runtime_numpy``, ``runtime_onnxruntime``: the versions they were measured with (``lics
   perf`` adds the processor, ``cpu`` and ``cpu_count``).
 
@@ -21,23 +29,83 @@ from __future__ import annotations
 import os
 import platform
 import time
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["measure"]
+__all__ = ["HostProbe", "PROBE_EVERY", "fast_host_p50", "measure"]
 
 WORLD_SEEDS = (11, 12, 13)
+PROBE_EVERY = 25  # timed calls per block, each block followed by one host probe
+
+
+class HostProbe:
+    """A fixed workload timed between blocks of measured calls: how fast the host runs at that moment.
+
+    One call is 100 float32 products (36, 32) x (32, 96), the size of an encoder layer's projection, and 20,000
+    Python-level multiply-adds: the two kinds of work the run time does, about 1 ms in all. ``ms`` keeps every
+    timing, in order; block ``k`` of a measurement is the calls timed before ``ms[k]``.
+    """
+
+    def __init__(self) -> None:
+        rng = np.random.default_rng(0)
+        self._a = rng.random((36, 32)).astype(np.float32)
+        self._b = rng.random((32, 96)).astype(np.float32)
+        self._out = np.empty((36, 96), np.float32)
+        self.ms: List[float] = []
+
+    def __call__(self) -> float:
+        t = time.perf_counter()
+        for _ in range(100):
+            np.matmul(self._a, self._b, out=self._out)
+        acc = 0.0
+        for i in range(20000):
+            acc = acc * 0.5 + i
+        ms = (time.perf_counter() - t) * 1e3
+        self.ms.append(ms)
+        return ms
+
+
+def fast_host_p50(us: Sequence[float], blocks: Sequence[int], probe_ms: Sequence[float]) -> Optional[float]:
+    """The p50 of ``us`` over the samples whose block's probe is in the fastest quartile of those blocks.
+
+    Args:
+        us: the timed samples.
+        blocks: for each sample, the index into ``probe_ms`` of the probe that closed its block.
+        probe_ms: the probe timings.
+
+    Returns:
+        The median, or ``None`` without samples.
+
+    Raises:
+        ValueError: ``us`` and ``blocks`` of different lengths, or a block without its probe.
+    """
+    if len(us) != len(blocks):
+        raise ValueError("%d samples but %d block indices; expected one block index per sample"
+                         % (len(us), len(blocks)))
+    if not len(us):
+        return None
+    b = np.asarray(blocks, dtype=np.int64)
+    p = np.asarray(probe_ms, dtype=np.float64)
+    if b.min() < 0 or b.max() >= p.size:
+        raise ValueError("block indices run %d..%d but there are %d probes; every block must be closed by one"
+                         % (b.min(), b.max(), p.size))
+    used = np.unique(b)
+    cut = np.percentile(p[used], 25)
+    keep = p[b] <= cut
+    return float(np.median(np.asarray(us, dtype=np.float64)[keep]))
 
 
 class _Timed:
     """A policy wrapper that times every ``act()`` and keeps the observations."""
 
-    def __init__(self, policy: Any) -> None:
+    def __init__(self, policy: Any, probe: HostProbe) -> None:
         self.policy = policy
         self.name = policy.name
+        self.probe = probe
         self.us: List[float] = []
         self.cpu_us: List[float] = []
+        self.blocks: List[int] = []
         self.obs: List[Any] = []
 
     def reset(self) -> None:
@@ -48,8 +116,16 @@ class _Timed:
         a = self.policy.act(obs)
         self.us.append((time.perf_counter() - t) * 1e6)
         self.cpu_us.append((time.thread_time() - c) * 1e6)
+        self.blocks.append(len(self.probe.ms))
         self.obs.append(obs)
+        if len(self.us) % PROBE_EVERY == 0:
+            self.probe()
         return a
+
+    def close(self) -> None:
+        """Closes the last block with a probe."""
+        if self.blocks and self.blocks[-1] == len(self.probe.ms):
+            self.probe()
 
     def __getattr__(self, name: str) -> Any:  # guide_plan etc., read by the trial loop
         return getattr(self.policy, name)
@@ -68,18 +144,23 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
     seeds = WORLD_SEEDS[:1] if quick else WORLD_SEEDS
     act_us: List[float] = []
     act_cpu: List[float] = []
+    act_blocks: List[int] = []
     observations: List[Any] = []
     policy = None
+    probe = HostProbe()
     for seed in seeds:
-        policy = _Timed(make_policy("lics", max_v=1.4, max_w=3.14, model=model))
+        policy = _Timed(make_policy("lics", max_v=1.4, max_w=3.14, model=model), probe)
         run_trial(generate_world(seed), policy, make_planner("astar"), TrialConfig(max_v=1.4, seed=seed))
+        policy.close()
         act_us += policy.us[5:]  # the first steps pay one-off allocations
         act_cpu += policy.cpu_us[5:]
+        act_blocks += policy.blocks[5:]
         observations += policy.obs
     inner = policy.policy
     runner, spec = inner.runner, inner.spec
     feat_us: List[float] = []
     feat_cpu: List[float] = []
+    feat_blocks: List[int] = []
     for _ in range(1 if quick else 3):
         for obs in observations:
             c, t = time.thread_time(), time.perf_counter()
@@ -89,6 +170,11 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
                 runner.run(x.scan.reshape(1, -1), x.goal.reshape(1, 2))
             feat_us.append((time.perf_counter() - t) * 1e6)
             feat_cpu.append((time.thread_time() - c) * 1e6)
+            feat_blocks.append(len(probe.ms))
+            if len(feat_us) % PROBE_EVERY == 0:
+                probe()
+    if feat_blocks and feat_blocks[-1] == len(probe.ms):
+        probe()
     # the network alone on the same inputs: the shipped runner (the split form when the artifact has one) and
     # the complete graph, in interleaved rounds
     from lics.inference.artifact import load_runtime_model
@@ -107,6 +193,9 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
                 net_us[name].append((time.perf_counter() - t) * 1e6)
     f = np.asarray(feat_us)
     a = np.asarray(act_us)
+    fast_f = fast_host_p50(feat_us, feat_blocks, probe.ms)
+    fast_a = fast_host_p50(act_us, act_blocks, probe.ms)
+    pr = np.asarray(probe.ms)
     return {
         "lics_features_infer_us_p50": round(float(np.median(f)), 1),
         "lics_features_infer_us_p99": round(float(np.percentile(f, 99)), 1),
@@ -115,6 +204,12 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
         "lics_features_infer_cpu_us_p50": round(float(np.median(feat_cpu)), 1),
         "lics_act_cpu_us_p50": round(float(np.median(act_cpu)), 1),
         "lics_act_steps": int(a.size),
+        "lics_features_infer_us_p50_fast_host": None if fast_f is None else round(fast_f, 1),
+        "lics_act_us_p50_fast_host": None if fast_a is None else round(fast_a, 1),
+        "host_probe_ms_p25": round(float(np.percentile(pr, 25)), 3),
+        "host_probe_ms_p50": round(float(np.percentile(pr, 50)), 3),
+        "host_probe_ms_p75": round(float(np.percentile(pr, 75)), 3),
+        "host_probe_count": int(pr.size),
         **{"lics_network_us_p50_%s" % k: round(float(np.median(v)), 1) for k, v in net_us.items()},
         "runtime_loadavg_1min": round(os.getloadavg()[0], 2),
         "lics_runtime_backend": inner.backend,
