@@ -96,11 +96,11 @@ def main(argv: List[str] = None) -> int:
     sys.path.insert(0, os.path.join(ROOT, "src"))
     import onnxruntime
 
-    sessions = [_session(c) for c in configs]
+    runners = [_session(c) for c in configs]
     scan = np.random.default_rng(0).uniform(0.0, 5.0, (1, 720)).astype(np.float32)
     rounds: List[List[float]] = [[] for _ in configs]
     for r in range(args.rounds):
-        for i, s in enumerate(sessions):
+        for i, s in enumerate(runners):
             rounds[i].append(round(_p50_us(s, scan, args.calls), 1))
         print("round %d: %s" % (r + 1, ", ".join("%s %.1f us" % (c["name"], rounds[i][-1])
                                                     for i, c in enumerate(configs))), flush=True)
