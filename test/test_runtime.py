@@ -337,3 +337,12 @@ def test_fast_host_p50_takes_the_blocks_of_the_fastest_probes():
         fast_host_p50([1.0, 2.0], [0, 8], probe)
     p = HostProbe()
     assert p() > 0 and len(p.ms) == 1
+    # a probe closes every 25 calls; close() adds one only for a block still open
+    p = HostProbe()
+    blocks = [p.block(n) for n in range(1, 51)]
+    assert blocks == [0] * 25 + [1] * 25 and len(p.ms) == 2
+    p.close(blocks)
+    assert len(p.ms) == 2
+    blocks.append(p.block(51))
+    p.close(blocks)
+    assert blocks[-1] == 2 and len(p.ms) == 3

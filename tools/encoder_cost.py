@@ -23,7 +23,7 @@ import os
 import subprocess
 import sys
 import time
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
@@ -49,21 +49,19 @@ def parse_config(text: str) -> Dict[str, Any]:
     return {"name": name, "options": options}
 
 
-def _session(config: Dict[str, Any]) -> Any:
-    import onnxruntime as ort
+def _session(options: Dict[str, int]) -> Tuple[Any, int]:
+    """The encoder graph of a random network of these ``ModelConfig`` fields in the run time's onnxruntime
+    session (:class:`lics.inference.runners.OnnxRunner`, one thread), and the network's parameter count."""
     import torch
 
+    from lics.inference.runners import OnnxRunner
     from lics.learning import onnx_graph
     from lics.learning.models import ModelConfig, build_model, count_parameters
 
     torch.manual_seed(0)
-    model = build_model(ModelConfig(**config["options"])).eval()
-    config["parameters"] = count_parameters(model)
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = 1
-    so.inter_op_num_threads = 1
-    so.log_severity_level = 3
-    return ort.InferenceSession(onnx_graph.build(model, encoder_only=True), so, providers=["CPUExecutionProvider"])
+    model = build_model(ModelConfig(**options)).eval()
+    runner = OnnxRunner(onnx_graph.build(model, encoder_only=True), threads=1, inputs=("scan",))
+    return runner.session, count_parameters(model)
 
 
 def _p50_us(session: Any, scan: np.ndarray, calls: int) -> float:
@@ -96,7 +94,8 @@ def main(argv: List[str] = None) -> int:
     sys.path.insert(0, os.path.join(ROOT, "src"))
     import onnxruntime
 
-    runners = [_session(c) for c in configs]
+    built = [_session(c["options"]) for c in configs]
+    runners = [b[0] for b in built]
     scan = np.random.default_rng(0).uniform(0.0, 5.0, (1, 720)).astype(np.float32)
     rounds: List[List[float]] = [[] for _ in configs]
     for r in range(args.rounds):
@@ -105,7 +104,7 @@ def main(argv: List[str] = None) -> int:
         print("round %d: %s" % (r + 1, ", ".join("%s %.1f us" % (c["name"], rounds[i][-1])
                                                     for i, c in enumerate(configs))), flush=True)
     base = float(np.median(rounds[0]))
-    results = [{"name": c["name"], "options": c["options"], "parameters": c["parameters"],
+    results = [{"name": c["name"], "options": c["options"], "parameters": built[i][1],
                 "encoder_us_p50": round(float(np.median(rounds[i])), 1),
                 "ratio_to_first": round(float(np.median(rounds[i])) / base, 3), "rounds_us_p50": rounds[i]}
                for i, c in enumerate(configs)]

@@ -65,6 +65,19 @@ class HostProbe:
         self.ms.append(ms)
         return ms
 
+    def block(self, n: int) -> int:
+        """The block of the ``n``-th timed call (counted from 1); after every :data:`PROBE_EVERY` calls the probe
+        runs and closes the block."""
+        k = len(self.ms)
+        if n % PROBE_EVERY == 0:
+            self()
+        return k
+
+    def close(self, blocks: Sequence[int]) -> None:
+        """Closes the last block of ``blocks`` with a probe, unless one has closed it already."""
+        if len(blocks) and blocks[-1] == len(self.ms):
+            self()
+
 
 def fast_host_p50(us: Sequence[float], blocks: Sequence[int], probe_ms: Sequence[float]) -> Optional[float]:
     """The p50 of ``us`` over the samples whose block's probe is in the fastest quartile of those blocks.
@@ -116,16 +129,9 @@ class _Timed:
         a = self.policy.act(obs)
         self.us.append((time.perf_counter() - t) * 1e6)
         self.cpu_us.append((time.thread_time() - c) * 1e6)
-        self.blocks.append(len(self.probe.ms))
         self.obs.append(obs)
-        if len(self.us) % PROBE_EVERY == 0:
-            self.probe()
+        self.blocks.append(self.probe.block(len(self.us)))
         return a
-
-    def close(self) -> None:
-        """Closes the last block with a probe."""
-        if self.blocks and self.blocks[-1] == len(self.probe.ms):
-            self.probe()
 
     def __getattr__(self, name: str) -> Any:  # guide_plan etc., read by the trial loop
         return getattr(self.policy, name)
@@ -151,7 +157,7 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
     for seed in seeds:
         policy = _Timed(make_policy("lics", max_v=1.4, max_w=3.14, model=model), probe)
         run_trial(generate_world(seed), policy, make_planner("astar"), TrialConfig(max_v=1.4, seed=seed))
-        policy.close()
+        probe.close(policy.blocks)
         act_us += policy.us[5:]  # the first steps pay one-off allocations
         act_cpu += policy.cpu_us[5:]
         act_blocks += policy.blocks[5:]
@@ -170,11 +176,8 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
                 runner.run(x.scan.reshape(1, -1), x.goal.reshape(1, 2))
             feat_us.append((time.perf_counter() - t) * 1e6)
             feat_cpu.append((time.thread_time() - c) * 1e6)
-            feat_blocks.append(len(probe.ms))
-            if len(feat_us) % PROBE_EVERY == 0:
-                probe()
-    if feat_blocks and feat_blocks[-1] == len(probe.ms):
-        probe()
+            feat_blocks.append(probe.block(len(feat_us)))
+    probe.close(feat_blocks)
     # the network alone on the same inputs: the shipped runner (the split form when the artifact has one) and
     # the complete graph, in interleaved rounds
     from lics.inference.artifact import load_runtime_model
