@@ -205,14 +205,18 @@ def _arc(x, y, yaw, v, w, h):
 
 @njit(cache=True, nogil=True)
 def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
-    """Advances ``state`` = ``[x, y, yaw, v, w]`` by ``dt`` under command ``(vc, wc)`` with collision checks.
+    """Advances ``state`` = ``[x, y, yaw, v, w, fv, fw]`` by ``dt`` under command ``(vc, wc)`` with collision
+    checks.
 
     Args:
-        state: ``(5,)`` updated in place (world frame; v, w are the actual velocities).
-        vc, wc: commanded velocities, already clipped to the speed limits.
+        state: ``(7,)`` updated in place (world frame; v, w are the actual velocities; fv, fw the command after
+            the first-order lag, which the velocities follow under the acceleration limits).
+        vc, wc: the effective command, already clipped to the speed limits (and scaled by the turn gain).
         dt: duration, s.
-        lim: ``(4,)`` ``[max_acc_v, max_acc_w, physics_dt, max_move]``: accelerations (m/s², rad/s²), the
-            largest physics sub-step (s) and the largest motion of any footprint point per sub-step (m).
+        lim: ``(6,)`` ``[max_acc_v, max_acc_w, physics_dt, max_move, tau_v, tau_w]``: accelerations (m/s²,
+            rad/s²), the largest physics sub-step (s), the largest motion of any footprint point per sub-step
+            (m) and the lag's time constants (s; 0 = no lag: ``fv, fw`` are the command itself, and the
+            arithmetic is that of the lag-free robot exactly).
         hl, hw: half length / half width of the footprint, m.
         cyl, radius, walls: obstacles (see :func:`footprint_hit`).
         contact: ``(2,)`` receives the contact point on a collision.
@@ -225,10 +229,15 @@ def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
     is found by bisection (to < 0.1 mm).
     """
     x, y, yaw, v, w = state[0], state[1], state[2], state[3], state[4]
-    acc_v, acc_w, phys_dt, max_move = lim[0], lim[1], lim[2], lim[3]
+    fv, fw = state[5], state[6]
+    acc_v, acc_w, phys_dt, max_move, tau_v, tau_w = lim[0], lim[1], lim[2], lim[3], lim[4], lim[5]
     corner = math.sqrt(hl * hl + hw * hw)
-    vmax = max(abs(v), abs(vc))
-    wmax = max(abs(w), abs(wc))
+    if tau_v <= 0.0:
+        fv = vc
+    if tau_w <= 0.0:
+        fw = wc
+    vmax = max(abs(v), abs(vc), abs(fv))
+    wmax = max(abs(w), abs(wc), abs(fw))
     n = int(math.ceil(dt / phys_dt))
     n_move = int(math.ceil((vmax + wmax * corner) * dt / max_move))
     if n_move > n:
@@ -238,9 +247,20 @@ def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
     h = dt / n
     dv_max = acc_v * h
     dw_max = acc_w * h
+    # exact response of the first-order lag over one sub-step to a command held constant through it
+    kv = 1.0 if tau_v <= 0.0 else -math.expm1(-h / tau_v)
+    kw = 1.0 if tau_w <= 0.0 else -math.expm1(-h / tau_w)
     for _ in range(n):
-        v = v + min(max(vc - v, -dv_max), dv_max)
-        w = w + min(max(wc - w, -dw_max), dw_max)
+        if tau_v <= 0.0:
+            fv = vc
+        else:
+            fv = fv + (vc - fv) * kv
+        if tau_w <= 0.0:
+            fw = wc
+        else:
+            fw = fw + (wc - fw) * kw
+        v = v + min(max(fv - v, -dv_max), dv_max)
+        w = w + min(max(fw - w, -dw_max), dw_max)
         nx, ny, nyaw = _arc(x, y, yaw, v, w, h)
         hit = footprint_hit(nx, ny, nyaw, hl, hw, cyl, radius, walls, contact)
         if hit >= 0:
@@ -264,6 +284,8 @@ def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
             state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
             state[3] = 0.0
             state[4] = 0.0
+            state[5] = 0.0
+            state[6] = 0.0
             return hit
         x, y, yaw = nx, ny, nyaw
     state[0] = x
@@ -271,4 +293,6 @@ def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
     state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
     state[3] = v
     state[4] = w
+    state[5] = fv
+    state[6] = fw
     return -1

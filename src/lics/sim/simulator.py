@@ -1,5 +1,12 @@
 """The simulator: a Jackal rectangle with unicycle kinematics and a planar LiDAR in a static BARN world.
 
+The robot's dynamics (:mod:`lics.sim.dynamics`, ``SimConfig.dynamics``): a command takes effect ``latency``
+after :meth:`Simulator.step` receives it (the switch is resolved inside the step, at its exact time), the
+executed velocities follow it through first-order lags (``tau_v``, ``tau_w``) under the acceleration limits
+(the smaller of the controller's and the ground's), the turn rate is scaled by ``w_gain``, and
+:meth:`Simulator.scan` returns the sweep of ``scan_latency`` ago, stamped then. The ``ideal`` profile (the
+default of :class:`SimConfig`) has none of these: every command is executed at once and exactly.
+
 Frames: the simulator state is in the BARN world frame; :meth:`Simulator.odometry` reports ``odom``, the world
 frame translated so the reset pose is the origin (same axes, as the BARN Jackal's EKF that takes yaw from the
 IMU). With the default odometry (no drift) the odom pose is the world pose minus the spawn position, exactly.
@@ -14,10 +21,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
+from lics.sim.dynamics import Dynamics
 from lics.sim.kernels import add_range_noise, cast_rays, footprint_hit, integrate
 from lics.types import Action, Pose2D, Scan, ScanSpec, wrap_angle
 from lics.world import BARN_START_WORLD, World
@@ -47,6 +55,8 @@ class SimConfig:
         report_inf: no-return beams read ``inf`` (True, like the real driver) or ``range_max`` (False).
         odom_noise_v: σ of the relative error of the odometry's travelled distance per step (0 = exact).
         odom_noise_w: σ of the relative error of the odometry's rotation per step (0 = exact).
+        dynamics: latency, lags, turn gain, scan age and ground-bound accelerations
+            (:class:`lics.sim.dynamics.Dynamics`; default ``ideal``: none).
     """
 
     length: float = JACKAL_LENGTH
@@ -62,6 +72,7 @@ class SimConfig:
     report_inf: bool = True
     odom_noise_v: float = 0.0
     odom_noise_w: float = 0.0
+    dynamics: Dynamics = field(default_factory=Dynamics)
 
     def check(self) -> None:
         """Raises :class:`SimError` naming the first inconsistent value."""
@@ -74,6 +85,12 @@ class SimConfig:
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0):
                 raise SimError("SimConfig.%s=%r must be >= 0" % (name, val))
+        if not isinstance(self.dynamics, Dynamics):
+            raise SimError("SimConfig.dynamics=%r must be a lics.sim.dynamics.Dynamics" % (self.dynamics,))
+        try:
+            self.dynamics.check()
+        except ValueError as exc:
+            raise SimError("SimConfig.dynamics: %s" % exc) from None
         s = self.scan
         if s.beams < 1:
             raise SimError("SimConfig.scan.beams=%r must be >= 1" % (s.beams,))
@@ -109,13 +126,20 @@ class Simulator:
         self._ranges = np.empty(spec.beams, dtype=np.float64)
         self._zeros = np.zeros(spec.beams, dtype=np.float64)
         self._no_return = math.inf if self.config.report_inf else float(spec.range_max)
+        dyn = self.config.dynamics
+        self.dynamics = dyn
         self._lim = np.array(
-            [self.config.max_acc_v, self.config.max_acc_w, self.config.physics_dt, self.config.max_move]
+            [min(self.config.max_acc_v, dyn.max_acc_v), min(self.config.max_acc_w, dyn.max_acc_w),
+             self.config.physics_dt, self.config.max_move, dyn.tau_v, dyn.tau_w]
         )
+        # commands not yet in effect: (time they take effect, v, w); the first is the one in effect now
+        self._pending: List[Tuple[float, float, float]] = [(-math.inf, 0.0, 0.0)]
+        # (time, x, y, yaw) at the end of recent steps, for the scan of scan_latency ago
+        self._history: List[Tuple[float, float, float, float]] = []
         self._hl = 0.5 * self.config.length
         self._hw = 0.5 * self.config.width
         self._contact = np.zeros(2)
-        self._state = np.zeros(5)
+        self._state = np.zeros(7)
         self._rng = np.random.default_rng(seed)
         self._origin = (0.0, 0.0)
         self._odom = Pose2D()
@@ -137,7 +161,9 @@ class Simulator:
             self._rng = np.random.default_rng(seed)
         if not all(math.isfinite(v) for v in (pose_world.x, pose_world.y, pose_world.yaw)):
             raise SimError("reset pose %s is not finite" % (pose_world,))
-        self._state[:] = (pose_world.x, pose_world.y, wrap_angle(pose_world.yaw), 0.0, 0.0)
+        self._state[:] = (pose_world.x, pose_world.y, wrap_angle(pose_world.yaw), 0.0, 0.0, 0.0, 0.0)
+        self._pending = [(-math.inf, 0.0, 0.0)]
+        self._history = [(0.0, self._state[0], self._state[1], self._state[2])]
         self._origin = (pose_world.x, pose_world.y)
         self._odom = Pose2D(0.0, 0.0, wrap_angle(pose_world.yaw))
         self._odom_vel = Action()
@@ -171,10 +197,13 @@ class Simulator:
         return Action(float(self._state[3]), float(self._state[4]))
 
     def step(self, cmd: Action, dt: float) -> bool:
-        """Applies ``cmd`` for ``dt`` seconds (speed and acceleration limits, sub-stepped collision checks).
+        """Issues ``cmd`` now and advances ``dt`` seconds (speed and acceleration limits, the dynamics,
+        sub-stepped collision checks).
 
         A non-finite command component is treated as 0 (the robot's base controller ignores garbage).
-        After a collision the robot stays where it touched the obstacle; time still advances.
+        With a ``latency``, the command takes effect that long after now (possibly inside this step, possibly in
+        a later one); until then the earlier commands act. After a collision the robot stays where it touched the
+        obstacle; time still advances.
 
         Returns:
             True when the robot is in collision (now or earlier).
@@ -186,15 +215,48 @@ class Simulator:
         w = float(cmd.w) if math.isfinite(cmd.w) else 0.0
         v = min(max(v, -cfg.max_v), cfg.max_v)
         w = min(max(w, -cfg.max_w), cfg.max_w)
+        dyn = self.dynamics
+        t0 = self.time
         self.time += dt
         if self.collided:
             self._odom_vel = Action()
             return True
         s = self._state
         x0, y0, yaw0 = float(s[0]), float(s[1]), float(s[2])
-        hit = integrate(s, v, w, dt, self._lim, self._hl, self._hw, self._cyl, self._radius, self._walls, self._contact)
+        w = w * dyn.w_gain if dyn.w_gain != 1.0 else w
+        pending = self._pending
+        pending.append((t0 + dyn.latency, v, w))
+        t1 = t0 + dt
+        eps = 1e-9
+        # the command in effect at t0: the last one whose time has come
+        while len(pending) > 1 and pending[1][0] <= t0 + eps:
+            pending.pop(0)
+        hit = -1
+        t = t0
+        while True:
+            _, vc, wc = pending[0]
+            t_next = pending[1][0] if len(pending) > 1 else math.inf
+            t_end = t1 if t_next >= t1 - eps else t_next
+            if t_end >= t1:
+                h = dt if t == t0 else t1 - t  # one segment: exactly dt, as the lag-free robot steps
+            else:
+                h = t_end - t
+            if h > 0:
+                hit = integrate(s, vc, wc, h, self._lim, self._hl, self._hw, self._cyl, self._radius, self._walls,
+                                self._contact)
+                if hit >= 0:
+                    break
+            if t_end >= t1:
+                break
+            t = t_end
+            pending.pop(0)
         if hit >= 0:
             self._mark_collision(hit)
+        if dyn.scan_latency > 0:
+            hist = self._history
+            hist.append((self.time, float(s[0]), float(s[1]), float(s[2])))
+            while len(hist) > 2 and hist[1][0] <= self.time - dyn.scan_latency - 1e-9:
+                hist.pop(0)
         self._update_odometry(x0, y0, yaw0, dt)
         return self.collided
 
@@ -221,22 +283,42 @@ class Simulator:
         return self._odom, self._odom_vel
 
     # ------------------------------------------------------------------------------------------------
-    def ranges(self) -> np.ndarray:
-        """Noise-free exact ranges ``(H,)`` from the current pose (``inf`` = no return); a view, reused."""
-        spec = self.config.scan
+    def _scan_pose(self) -> Tuple[float, float, float]:
+        """Where the robot was ``scan_latency`` ago (linear between the step ends around that time)."""
         s = self._state
-        c, sn = math.cos(s[2]), math.sin(s[2])
+        lag = self.dynamics.scan_latency
+        if lag <= 0 or self.collided:
+            return float(s[0]), float(s[1]), float(s[2])
+        t = self.time - lag
+        hist = self._history
+        if t <= hist[0][0]:
+            return hist[0][1], hist[0][2], hist[0][3]
+        for i in range(1, len(hist)):
+            ta, xa, ya, qa = hist[i - 1]
+            tb, xb, yb, qb = hist[i]
+            if t <= tb:
+                u = (t - ta) / (tb - ta) if tb > ta else 1.0
+                return xa + u * (xb - xa), ya + u * (yb - ya), qa + u * wrap_angle(qb - qa)
+        return float(s[0]), float(s[1]), float(s[2])
+
+    def ranges(self) -> np.ndarray:
+        """Noise-free exact ranges ``(H,)`` (``inf`` = no return) from the current pose, or from the pose of
+        ``scan_latency`` ago under such dynamics; a view, reused."""
+        spec = self.config.scan
+        px, py, pyaw = self._scan_pose()
+        c, sn = math.cos(pyaw), math.sin(pyaw)
         mx, my = spec.mount.x, spec.mount.y
-        ox = s[0] + c * mx - sn * my
-        oy = s[1] + sn * mx + c * my
+        ox = px + c * mx - sn * my
+        oy = py + sn * mx + c * my
         cast_rays(
-            ox, oy, s[2] + spec.mount.yaw, self._cos, self._sin, spec.angle_min, self._inc,
+            ox, oy, pyaw + spec.mount.yaw, self._cos, self._sin, spec.angle_min, self._inc,
             self._cyl, self._radius, self._walls, spec.range_min, spec.range_max, self._ranges,
         )  # fmt: skip
         return self._ranges
 
     def scan(self) -> Scan:
-        """One LiDAR sweep from the current pose, with Gaussian range noise (σ = ``scan_noise``).
+        """One LiDAR sweep with Gaussian range noise (σ = ``scan_noise``): from the current pose, or under a
+        ``scan_latency`` from the pose of that long ago and stamped then.
 
         Noisy ranges are clipped to ``[range_min, range_max]``; beams with no return read ``inf`` (or
         ``range_max`` with ``report_inf=False``).
@@ -247,7 +329,8 @@ class Simulator:
         noise = self._rng.standard_normal(exact.shape[0]) if cfg.scan_noise > 0 else self._zeros
         r = np.empty_like(exact)
         add_range_noise(exact, noise, cfg.scan_noise, spec.range_min, spec.range_max, self._no_return, r)
-        return Scan(ranges=r, spec=spec, stamp=self.time)
+        lag = self.dynamics.scan_latency
+        return Scan(ranges=r, spec=spec, stamp=self.time - lag if lag > 0 else self.time)
 
     def in_collision(self, pose_world: Pose2D) -> bool:
         """Whether the footprint at ``pose_world`` overlaps an obstacle (does not change the state)."""
