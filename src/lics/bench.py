@@ -93,6 +93,7 @@ class BenchConfig:
         world_seed: generated world N is ``generate_world(world_seed + N)`` (as ``lics worlds generate``).
         generated_dir: where generated worlds are written when ``worlds`` is None.
         store_trajectories: keep each trial's trajectory (every 5th row, mm) in ``results.json``.
+        dynamics: the robot's dynamics (:class:`lics.sim.dynamics.Dynamics`; default the ``gazebo`` profile).
     """
 
     worlds: Optional[str] = None
@@ -112,6 +113,12 @@ class BenchConfig:
     world_seed: int = 0
     generated_dir: Optional[str] = None
     store_trajectories: bool = False
+    dynamics: Any = None
+
+    def __post_init__(self) -> None:
+        from lics.sim.dynamics import resolve_dynamics
+
+        object.__setattr__(self, "dynamics", resolve_dynamics(self.dynamics))
 
     def check(self) -> BenchConfig:
         """Raises :class:`BenchError` on inconsistent values; returns ``self``."""
@@ -155,6 +162,7 @@ class TrialTask:
     trial_timeout: float
     safety: bool
     store_trajectory: bool = False
+    dynamics: Dict[str, Any] = field(default_factory=dict)
 
     @property
     def group(self) -> Tuple[str, str, float, bool]:
@@ -328,6 +336,7 @@ def expand_tasks(config: BenchConfig, folder: str, indices: Sequence[int]) -> Li
                                 trial_timeout=float(config.trial_timeout),
                                 safety=bool(config.safety),
                                 store_trajectory=bool(config.store_trajectories),
+                                dynamics=config.dynamics.to_dict(),
                             )
                         )
     return tasks
@@ -342,6 +351,8 @@ def run_task(task: TrialTask) -> Dict[str, Any]:
     from lics.barn import TrialConfig, run_trial
     from lics.planning.base import make_planner
     from lics.policies import make_policy
+    from lics.sim import SimConfig
+    from lics.sim.dynamics import resolve_dynamics
 
     world = _load_world(task.world_dir, task.world_idx)
     policy = make_policy(task.policy, max_v=task.max_v, max_w=task.max_w, **task.options)
@@ -351,8 +362,10 @@ def run_task(task: TrialTask) -> Dict[str, Any]:
         from lics.safety import SafetyCheck  # imported only when a benchmark asks for the filter
 
         safety = SafetyCheck()
+    dynamics = resolve_dynamics(task.dynamics or "ideal")
     cfg = TrialConfig(
-        max_v=task.max_v, max_w=task.max_w, seed=task.seed, exec_noise=task.exec_noise, timeout=task.trial_timeout
+        max_v=task.max_v, max_w=task.max_w, seed=task.seed, exec_noise=task.exec_noise, timeout=task.trial_timeout,
+        sim=SimConfig(dynamics=dynamics),
     )
     t0 = time.perf_counter()
     r = run_trial(world, policy, planner, cfg, safety=safety)
@@ -378,6 +391,7 @@ def run_task(task: TrialTask) -> Dict[str, Any]:
         "trial_timeout": task.trial_timeout,
         "options": dict(task.options),
         "planner_options": dict(task.planner_options),
+        "dynamics": dynamics.to_dict(),
         "out_line": r.out_line(),
         "wall_s": round(time.perf_counter() - t0, 3),
     }
@@ -427,6 +441,12 @@ class _Row:
         self.nav_metric = float(nm) if nm is not None else 0.0
 
 
+def _dynamics_name(rec: Dict[str, Any]) -> str:
+    """The dynamics profile a trial record ran under (records written before dynamics existed: ``ideal``)."""
+    d = rec.get("dynamics")
+    return str(d.get("name", "custom")) if isinstance(d, dict) else "ideal"
+
+
 def _group_key(rec: Dict[str, Any]) -> Tuple[str, str, float, bool]:
     return (str(rec["policy"]), str(rec["planner"]), float(rec["max_v"]), bool(rec.get("safety", False)))
 
@@ -464,6 +484,7 @@ def aggregate_trials(trials: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
                 "avg_score": agg["avg_score"],
                 "n_trials": agg["n_trials"],
                 "n_worlds": agg["n_worlds"],
+                "dynamics": _dynamics_name(groups[key][0]),
             }
         )
     return out
@@ -567,9 +588,10 @@ def render_summary(result: BenchResult, command: str = "") -> str:
     if command:
         lines += ["```", command, "```", ""]
     lines += [
-        "Worlds: `%s`, split `%s` (%d worlds), %d trial(s) each, seed %d, exec noise σ=%g, safety %s."
+        "Worlds: `%s`, split `%s` (%d worlds), %d trial(s) each, seed %d, exec noise σ=%g, safety %s, dynamics `%s`."
         % (result.worlds, cfg.split, len(result.indices), cfg.trials, cfg.seed, cfg.exec_noise,
-           "on" if cfg.safety else "off"),
+           "on" if cfg.safety else "off", cfg.dynamics.name),
+        "Dynamics `%s`: %s." % (cfg.dynamics.name, ", ".join("%s %g" % kv for kv in cfg.dynamics.params().items())),
         "Cells: success % / avg time of successes (s) / avg score. Aggregation: per world first, then over worlds.",
         "",
     ]
@@ -678,6 +700,7 @@ def write_outputs(
     conf["policies"] = list(cfg.policies)
     conf["planners"] = list(cfg.planners)
     conf["speeds"] = list(cfg.speeds)
+    conf["dynamics"] = cfg.dynamics.to_dict()
     doc = {
         "command": command,
         "argv": list(argv or []),
@@ -705,7 +728,8 @@ def write_outputs(
         key = _group_key(t)
         if key != last:
             safety = "on" if key[3] else "off"
-            lines.append("# policy=%s planner=%s max_v=%g safety=%s" % (key[0], key[1], key[2], safety))
+            lines.append("# policy=%s planner=%s max_v=%g safety=%s dynamics=%s"
+                         % (key[0], key[1], key[2], safety, _dynamics_name(t)))
             last = key
         lines.append(t["out_line"])
     atomic_write_text(paths["out"], "\n".join(lines) + "\n")

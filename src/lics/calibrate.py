@@ -14,6 +14,7 @@ spans easy and hard worlds; what the fidelity test runs).
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from dataclasses import dataclass, field
@@ -27,12 +28,19 @@ __all__ = [
     "HarnessTrial",
     "calibrate",
     "compare",
+    "fit_dynamics",
+    "fit_objective",
+    "parse_fit_grid",
+    "render_fit_markdown",
     "parse_harness_log",
     "per_world",
     "plot_calibration",
     "render_markdown",
     "subset_worlds",
 ]
+
+
+LOG_FIT = logging.getLogger(__name__ + ".fit")
 
 
 class CalibrationError(ValueError):
@@ -190,6 +198,7 @@ class CalibrationConfig:
         count: 0 = every world of the log; else a subset of that many worlds (:func:`subset_worlds`).
         seed: base seed of the trial seeds.
         safety: run the package's safety filter (the authors' submission had none).
+        dynamics: the robot's dynamics in the simulator (:class:`lics.sim.dynamics.Dynamics`; default ``gazebo``).
     """
 
     log: str
@@ -202,6 +211,12 @@ class CalibrationConfig:
     count: int = 0
     seed: int = 0
     safety: bool = False
+    dynamics: Any = None
+
+    def __post_init__(self) -> None:
+        from lics.sim.dynamics import resolve_dynamics
+
+        object.__setattr__(self, "dynamics", resolve_dynamics(self.dynamics))
 
     def check(self) -> CalibrationConfig:
         if not (self.max_v > 0 and math.isfinite(self.max_v)):
@@ -237,7 +252,7 @@ def calibrate(config: CalibrationConfig, executor: Optional[Any] = None, progres
     bench = BenchConfig(worlds=cfg.worlds, split=",".join(str(i) for i in indices), policies=(cfg.policy,),
                         planners=(cfg.planner,), speeds=(cfg.max_v,), trials=cfg.trials, seed=cfg.seed,
                         safety=cfg.safety, policy_options={cfg.policy: dict(cfg.policy_options)}
-                        if cfg.policy_options else {})
+                        if cfg.policy_options else {}, dynamics=cfg.dynamics)
     result = run_bench(bench, executor=executor, progress=progress)
     sim = [_Rec(t) for t in result.trials]
     out = compare(sim, [t for t in log if t.world_idx in set(indices)])
@@ -312,4 +327,119 @@ def render_markdown(report: Dict[str, Any], png: str = "calibration.png") -> str
     ]
     if report.get("command"):
         lines += ["", "```bash", report["command"], "```"]
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------------------------ dynamics fit
+def parse_fit_grid(items: Sequence[str]) -> Dict[str, List[float]]:
+    """``["latency=0,0.05,0.1", "tau=0,0.1"]`` -> ``{"latency": [...], "tau": [...]}``; ``tau`` sets ``tau_v`` and
+    ``tau_w`` together, every other key is a :data:`lics.sim.dynamics.DYNAMICS_KEYS` entry.
+
+    Raises:
+        CalibrationError: an item that is not ``KEY=V1,V2,...`` or an unknown key.
+    """
+    from lics.sim.dynamics import DYNAMICS_KEYS
+
+    out: Dict[str, List[float]] = {}
+    for item in items:
+        key, sep, vals = str(item).partition("=")
+        key = key.strip()
+        if not sep or key not in set(DYNAMICS_KEYS) | {"tau"}:
+            raise CalibrationError("--fit %r must be KEY=V1,V2,... with KEY one of tau, %s"
+                                   % (item, ", ".join(DYNAMICS_KEYS)))
+        try:
+            out[key] = [float(v) for v in vals.split(",") if v.strip()]
+        except ValueError:
+            raise CalibrationError("--fit %r: the values must be numbers" % (item,)) from None
+        if not out[key]:
+            raise CalibrationError("--fit %r: no value given" % (item,))
+    return out
+
+
+def fit_objective(report: Dict[str, Any]) -> Dict[str, Optional[float]]:
+    """How far one calibration is from its log, per world.
+
+    ``success_deviance``: the Gazebo successes of each world scored under the simulator's success rate there
+    (a binomial log-likelihood with the rate smoothed by +0.5 / +1, so a rate of 0 or 1 is not infinitely
+    sure), as the deviance per Gazebo trial. ``time_rms_log``: the root mean square of the per-world log time
+    ratio (successes on both sides). ``objective``: their sum (both are about 0.1 for a good match on the
+    released weights' log; neither dominates).
+    """
+    dev, n, logs = 0.0, 0, []
+    for row in report["per_world"]:
+        ks = row["sim_success"] * row["sim_trials"]
+        p = (ks + 0.5) / (row["sim_trials"] + 1.0)
+        kg = row["gazebo_success"] * row["gazebo_trials"]
+        dev += -2.0 * (kg * math.log(p) + (row["gazebo_trials"] - kg) * math.log(1.0 - p))
+        n += row["gazebo_trials"]
+        if row["time_ratio"]:
+            logs.append(math.log(row["time_ratio"]))
+    sd = dev / n if n else None
+    tr = float(np.sqrt(np.mean(np.square(logs)))) if logs else None
+    return {"success_deviance": _r(sd), "time_rms_log": _r(tr),
+            "median_log_ratio": _r(float(np.median(logs)) if logs else None),
+            "objective": _r(sd + tr) if sd is not None and tr is not None else None}
+
+
+def fit_dynamics(config: CalibrationConfig, grid: Dict[str, List[float]], executor: Optional[Any] = None,
+                 progress: bool = False, tolerance: float = 0.1) -> Dict[str, Any]:
+    """Calibrates once per point of ``grid`` (every combination, on top of ``config.dynamics``) and ranks them.
+
+    Returns:
+        ``points`` (each: the overrides, the resolved dynamics, :func:`fit_objective`, the headline of its
+        comparison), ``best`` (the point of lowest objective) and ``constrained``: per key, the values whose
+        best objective lies within ``tolerance`` (relative) of the overall best -- a key with every value inside
+        is not constrained by the log.
+    """
+    import itertools
+    from dataclasses import replace
+
+    from lics.sim.dynamics import resolve_dynamics
+
+    keys = list(grid)
+    points = []
+    for combo in itertools.product(*(grid[k] for k in keys)):
+        ov: Dict[str, float] = {}
+        for k, v in zip(keys, combo):
+            if k == "tau":
+                ov["tau_v"] = ov["tau_w"] = float(v)
+            else:
+                ov[k] = float(v)
+        dyn = resolve_dynamics(config.dynamics, ov)
+        rep = calibrate(replace(config, dynamics=dyn), executor=executor, progress=progress)
+        obj = fit_objective(rep)
+        points.append({"grid": dict(zip(keys, combo)), "dynamics": dyn.to_dict(), "fit": obj,
+                       "sim": rep["sim"], "gazebo": rep["gazebo"], "time_ratio": rep["time_ratio"],
+                       "time_correlation": rep["time_correlation"], "wall_s": rep["wall_s"]})
+        LOG_FIT.info("fit %s: %s", dict(zip(keys, combo)), obj)
+    scored = [p for p in points if p["fit"]["objective"] is not None]
+    if not scored:
+        raise CalibrationError("no grid point gave a comparable result (no success on either side)")
+    best = min(scored, key=lambda p: p["fit"]["objective"])
+    limit = best["fit"]["objective"] * (1.0 + tolerance)
+    constrained = {}
+    for k in keys:
+        inside = sorted({p["grid"][k] for p in scored if p["fit"]["objective"] <= limit})
+        constrained[k] = {"within_tolerance": inside, "grid": list(grid[k]),
+                          "constrained": len(inside) < len(grid[k])}
+    return {"grid": grid, "base": config.dynamics.to_dict(), "points": points, "best": best,
+            "tolerance": tolerance, "constrained": constrained}
+
+
+def render_fit_markdown(fit: Dict[str, Any]) -> str:
+    """A markdown table of a :func:`fit_dynamics` result (one row per grid point, best first)."""
+    keys = list(fit["grid"])
+    lines = ["| " + " | ".join(keys) + " | sim success % | Gazebo success % | time ratio median | r | "
+             "success deviance | time rms log | objective |",
+             "|" + "---:|" * (len(keys) + 7)]
+    for p in sorted(fit["points"], key=lambda p: (p["fit"]["objective"] is None, p["fit"]["objective"] or 0)):
+        f = p["fit"]
+        lines.append("| " + " | ".join("%g" % p["grid"][k] for k in keys) + " | %s | %s | %s | %s | %s | %s | %s |"
+                     % (p["sim"]["success_pct"], p["gazebo"]["success_pct"], p["time_ratio"]["median"],
+                        p["time_correlation"], f["success_deviance"], f["time_rms_log"], f["objective"]))
+    lines.append("")
+    for k, c in fit["constrained"].items():
+        lines.append("- `%s`: values within %.0f %% of the best objective: %s of %s (%s)"
+                     % (k, 100 * fit["tolerance"], c["within_tolerance"], c["grid"],
+                        "constrained" if c["constrained"] else "not constrained by this log"))
     return "\n".join(lines) + "\n"

@@ -19,7 +19,15 @@ import shlex
 import sys
 from typing import List
 
-from lics.commands.common import UserError, check_model, check_output_dir, parse_floats, parse_options
+from lics.commands.common import (
+    UserError,
+    add_dynamics_arguments,
+    check_model,
+    check_output_dir,
+    dynamics_from_args,
+    parse_floats,
+    parse_options,
+)
 from lics.commands.common import parse_policy_options as parse_policy_options
 
 __all__ = ["EXAMPLES", "add_arguments", "command_argv", "parse_policy_options", "run"]
@@ -30,6 +38,8 @@ EXAMPLES = """
       --trials 3 --workers 2 --out build/bench/reference
   lics bench --worlds ../shared/barn --policy lics --model models/lics.pt --safety on --speeds 1.4 \\
       --out build/bench/lics
+  lics bench --worlds ../shared/barn --policy lics,fsmt --safety on --dynamics stress \\
+      --dynamics-opt latency=0.1 --speeds 1.4,2.0 --out build/bench/lagged     # a heavier robot than gazebo
 """
 
 
@@ -56,6 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--exec-noise", type=float, default=0.0, help="σ of the execution noise (default 0)")
     parser.add_argument("--timeout", type=float, default=100.0, help="trial timeout, s of simulated time")
     parser.add_argument("--safety", choices=("on", "off"), default="off", help="lics.safety.SafetyCheck filter")
+    add_dynamics_arguments(parser)
     parser.add_argument(
         "--policy-opt",
         action="append",
@@ -82,7 +93,9 @@ def command_argv(args: argparse.Namespace) -> List[str]:
     argv += ["--split", args.split, "--policy", args.policy, "--planner", args.planner, "--speeds", args.speeds]
     argv += ["--trials", str(args.trials), "--workers", str(args.workers), "--out", args.out]
     argv += ["--seed", str(args.seed), "--max-w", repr(args.max_w), "--exec-noise", repr(args.exec_noise)]
-    argv += ["--timeout", repr(args.timeout), "--safety", args.safety]
+    argv += ["--timeout", repr(args.timeout), "--safety", args.safety, "--dynamics", args.dynamics]
+    for item in args.dynamics_opt:
+        argv += ["--dynamics-opt", item]
     if not args.worlds:
         argv += ["--world-seed", str(args.world_seed)]
     if getattr(args, "model", None):
@@ -143,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
             world_seed=args.world_seed,
             generated_dir=None if args.worlds else os.path.join(args.out, "worlds"),
             store_trajectories=args.store_trajectories,
+            dynamics=dynamics_from_args(args),
         )
         journal = os.path.join(args.out, "trials.jsonl")
         if args.fresh and os.path.exists(journal):

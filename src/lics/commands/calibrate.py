@@ -9,6 +9,7 @@ of both for a model card), and prints the headline numbers.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
@@ -22,6 +23,8 @@ EXAMPLES = """
       --policy lics_release --planner astar --max-v 1.5 --trials 3 --workers 2 --out models/calibration
   lics calibrate --log my_gazebo_out.txt --worlds BARN --policy lics --policy-opt model=models/lics.pt \\
       --max-v 1.4 --count 8 --trials 1 --out build/calibration      # a quick check on 8 worlds
+  lics calibrate --log ../shared/peer/gazebo_out_lics_release.txt --worlds ../shared/barn --dynamics gazebo \\
+      --fit latency=0,0.03,0.06,0.1 --fit tau=0,0.1,0.2 --trials 2 --workers 2 --out models/calibration/dynamics
 """
 
 
@@ -39,10 +42,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--out", default="build/calibration", help="output folder (default build/calibration)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from lics.commands.common import add_dynamics_arguments
+
+    add_dynamics_arguments(parser)
+    parser.add_argument("--fit", action="append", default=[], metavar="KEY=V1,V2,...",
+                        help="fit the dynamics: calibrate at every combination of these values (repeatable; tau sets "
+                             "tau_v and tau_w together) on top of --dynamics and write OUT/fit.json and fit.md")
+
+
+def _dyn(d):
+    from lics.sim.dynamics import resolve_dynamics
+
+    return resolve_dynamics(d)
 
 
 def run(args: argparse.Namespace) -> int:
-    from lics.calibrate import CalibrationConfig, CalibrationError, calibrate, plot_calibration, render_markdown
+    from lics.calibrate import (
+        CalibrationConfig,
+        CalibrationError,
+        calibrate,
+        fit_dynamics,
+        parse_fit_grid,
+        plot_calibration,
+        render_fit_markdown,
+        render_markdown,
+    )
+    from lics.commands.common import dynamics_from_args
     from lics.commands.sim import parse_options
     from lics.executor import make_executor
     from lics.fileutil import atomic_write_text
@@ -52,10 +77,14 @@ def run(args: argparse.Namespace) -> int:
         cfg = CalibrationConfig(log=args.log, worlds=args.worlds, policy=args.policy,
                                 policy_options=parse_options(args.policy_opt), planner=args.planner,
                                 max_v=args.max_v, trials=args.trials, count=args.count, seed=args.seed,
-                                safety=args.safety == "on")
+                                safety=args.safety == "on", dynamics=dynamics_from_args(args))
+        grid = parse_fit_grid(args.fit)
         executor = make_executor(args.workers)
         try:
-            rep = calibrate(cfg, executor=executor, progress=not args.no_progress)
+            if grid:
+                fit = fit_dynamics(cfg, grid, executor=executor, progress=not args.no_progress)
+            rep = calibrate(cfg if not grid else dataclasses.replace(cfg, dynamics=_dyn(fit["best"]["dynamics"])),
+                            executor=executor, progress=not args.no_progress)
         finally:
             executor.close()
     except (CalibrationError, ValueError) as exc:
@@ -64,6 +93,12 @@ def run(args: argparse.Namespace) -> int:
     rep["command"] = " ".join(shlex.quote(a) for a in ["lics", "calibrate"] + sys.argv[2:]) if sys.argv[1:2] == [
         "calibrate"] else "lics calibrate"
     os.makedirs(args.out, exist_ok=True)
+    if grid:
+        fit["command"] = rep["command"]
+        atomic_write_text(os.path.join(args.out, "fit.json"), json.dumps(fit, indent=1) + "\n")
+        atomic_write_text(os.path.join(args.out, "fit.md"), render_fit_markdown(fit))
+        print("fit: best %s (objective %s); calibration.json is at the best point"
+              % (fit["best"]["grid"], fit["best"]["fit"]["objective"]))
     path = os.path.join(args.out, "calibration.json")
     atomic_write_text(path, json.dumps(rep, indent=1) + "\n")
     png = plot_calibration(rep, os.path.join(args.out, "calibration.png"),

@@ -13,6 +13,8 @@ from typing import Any, Dict, List, Sequence
 
 __all__ = [
     "UserError",
+    "add_dynamics_arguments",
+    "dynamics_from_args",
     "cache_dir",
     "check_input_file",
     "check_model",
@@ -183,3 +185,27 @@ def check_model(path: str, option: str = "--model") -> str:
         shown = option + str(path) if option.endswith("=") else "%s %s" % (option, path)
         raise UserError("%s: %s (the shipped model is models/lics.pt); nothing was run" % (shown, what))
     return found
+
+
+def add_dynamics_arguments(parser: Any, default: str = "gazebo") -> None:
+    """``--dynamics NAME`` and ``--dynamics-opt KEY=VALUE`` (repeatable), as every simulating command has them."""
+    from lics.sim.dynamics import DYNAMICS_KEYS, profile_names
+
+    parser.add_argument("--dynamics", default=default, metavar="NAME",
+                        help="the robot's dynamics profile: %s (default %s)" % (", ".join(profile_names()), default))
+    parser.add_argument("--dynamics-opt", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one value of the profile (repeatable); keys: %s" % ", ".join(DYNAMICS_KEYS))
+
+
+def dynamics_from_args(args: Any) -> Any:
+    """The :class:`lics.sim.dynamics.Dynamics` that ``--dynamics`` / ``--dynamics-opt`` name.
+
+    Raises:
+        UserError: an unknown profile or key, or a value out of range.
+    """
+    from lics.sim.dynamics import DynamicsError, resolve_dynamics
+
+    try:
+        return resolve_dynamics(getattr(args, "dynamics", None), list(getattr(args, "dynamics_opt", None) or []))
+    except DynamicsError as exc:
+        raise UserError("--dynamics %s: %s; nothing was run" % (getattr(args, "dynamics", None), exc)) from None

@@ -14,7 +14,14 @@ import logging
 import os
 import sys
 
-from lics.commands.common import UserError, check_model, check_output_dir, parse_options
+from lics.commands.common import (
+    UserError,
+    add_dynamics_arguments,
+    check_model,
+    check_output_dir,
+    dynamics_from_args,
+    parse_options,
+)
 
 __all__ = ["EXAMPLES", "add_arguments", "run"]
 
@@ -55,6 +62,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-failed", action="store_true",
                         help="keep the bags of collided / timed-out trials too (useful with --driver)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_dynamics_arguments(parser)
+    parser.add_argument("--dynamics-jitter", type=float, default=0.0, metavar="J",
+                        help="scale each attempt's latencies and time constants by a factor drawn from [1-J, 1+J] "
+                             "(default 0: the profile as it is)")
     from lics.executor import add_executor_arguments
 
     add_executor_arguments(parser)
@@ -81,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
             planner=canonical_planner(args.planner), trials=args.trials, max_attempts=args.max_attempts, seed=args.seed,
             timeout=args.timeout, compression=args.compression, expert_options=parse_options(args.opt),
             driver=driver, driver_options=driver_options, keep_failed=args.keep_failed,
+            dynamics=dynamics_from_args(args), dynamics_jitter=args.dynamics_jitter,
         ).check()
         indices = split_indices(args.split, args.worlds)
         _check_policy(lambda: _make_expert(config), "--expert", args.expert)

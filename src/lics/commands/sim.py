@@ -20,7 +20,15 @@ import logging
 import sys
 from typing import Any, Dict, List
 
-from lics.commands.common import UserError, cache_dir, check_model, check_output_file, parse_policy_options
+from lics.commands.common import (
+    UserError,
+    add_dynamics_arguments,
+    cache_dir,
+    check_model,
+    check_output_file,
+    dynamics_from_args,
+    parse_policy_options,
+)
 from lics.commands.common import parse_options as _parse_options
 
 __all__ = ["EXAMPLES", "add_arguments", "parse_options", "run"]
@@ -29,6 +37,8 @@ EXAMPLES = """
   lics sim                                                  # shipped LiCS, world 0, 1.4 m/s; prints the PNG path
   lics sim --worlds ../shared/barn --world 6 --model models/lics.pt --max-v 2.0 --out out.txt
   lics sim --world 3 --seed 7 --policy fsmt --planner astar --policy-opt fsmt:lookahead=1.5 --png w3.png
+  lics sim --world 3 --dynamics ideal --no-png             # the robot that obeys every command at once
+  lics sim --world 3 --dynamics gazebo --dynamics-opt latency=0.1 --dynamics-opt tau_v=0.25 --no-png
 """
 
 DEFAULT_MAX_V = 1.4
@@ -60,6 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="policy option (repeatable), as in lics bench, e.g. lics:recovery=false")
     parser.add_argument("--opt", action="append", default=[], metavar="KEY=VALUE",
                         help="deprecated spelling of --policy-opt KEY=VALUE")
+    add_dynamics_arguments(parser)
     parser.add_argument("--png", help="draw the world, reference path and trajectory here (default: the cache)")
     parser.add_argument("--no-png", action="store_true", help="do not draw the trial")
     parser.add_argument("--out", help="append the result line to this out.txt")
@@ -137,8 +148,12 @@ def run(args: argparse.Namespace) -> int:
             from lics.safety import SafetyCheck
 
             safety = SafetyCheck()
+        from lics.sim import SimConfig
+
+        dynamics = dynamics_from_args(args)
         cfg = TrialConfig(
-            max_v=args.max_v, max_w=args.max_w, seed=args.seed, exec_noise=args.exec_noise, timeout=args.timeout
+            max_v=args.max_v, max_w=args.max_w, seed=args.seed, exec_noise=args.exec_noise, timeout=args.timeout,
+            sim=SimConfig(dynamics=dynamics),
         )
         cfg.check()
     except (WorldError, PolicyError, PlannerError, BarnError, ValueError) as exc:
@@ -160,6 +175,7 @@ def run(args: argparse.Namespace) -> int:
                     "planner": args.planner,
                     "max_v": args.max_v,
                     "safety": safety is not None,
+                    "dynamics": dynamics.to_dict(),
                     "outcome": result.outcome,
                     "success": result.success,
                     "collided": result.collided,
@@ -183,7 +199,8 @@ def run(args: argparse.Namespace) -> int:
     if png:
         from lics.sim.render import render_trial_png
 
-        title = "%s · %s · %s plan · max_v %.2f m/s" % (world.name, policy_name, args.planner, args.max_v)
+        title = "%s · %s · %s plan · max_v %.2f m/s · %s" % (world.name, policy_name, args.planner, args.max_v,
+                                                              dynamics.name)
         render_trial_png(world, result, png, title=title)
         print("picture: %s" % png, file=sys.stderr)
     if fault:

@@ -59,6 +59,10 @@ class RecordConfig:
         keep_failed: also keep the bags of trials that collided or timed out (the labels are the expert's
             either way; with a driver, those are exactly the states worth labelling). Each kept bag counts
             towards ``trials``.
+        dynamics: the robot's dynamics (:class:`lics.sim.dynamics.Dynamics`; default ``gazebo``).
+        dynamics_jitter: each attempt scales the dynamics' latencies and time constants by a factor drawn
+            uniformly from ``[1 - j, 1 + j]`` (seeded by the attempt's seed; 0 = the profile as it is): the
+            demonstrations cover robots around the profile, not one.
     """
 
     expert: str = "fsmt"
@@ -77,6 +81,13 @@ class RecordConfig:
     driver: str = ""
     driver_options: Dict[str, Any] = field(default_factory=dict)
     keep_failed: bool = False
+    dynamics: Any = None
+    dynamics_jitter: float = 0.0
+
+    def __post_init__(self) -> None:
+        from lics.sim.dynamics import resolve_dynamics
+
+        object.__setattr__(self, "dynamics", resolve_dynamics(self.dynamics))
 
     def check(self) -> RecordConfig:
         if not (self.noise >= 0 and math.isfinite(self.noise)):
@@ -89,6 +100,8 @@ class RecordConfig:
             raise RecordError("need 1 <= trials (%d) <= max_attempts (%d)" % (self.trials, self.max_attempts))
         if self.max_attempts > 99:
             raise RecordError("max_attempts=%d: at most 99 attempts per world" % self.max_attempts)
+        if not (0.0 <= self.dynamics_jitter < 1.0):
+            raise RecordError("dynamics_jitter=%r must be in [0, 1)" % (self.dynamics_jitter,))
         if self.compression not in COMPRESSIONS:
             raise RecordError("compression %r: use one of %s (not LZ4: Debian's rosbag cannot read it)"
                               % (self.compression, ", ".join(COMPRESSIONS)))
@@ -98,6 +111,22 @@ class RecordConfig:
 def attempt_seed(base: int, world_index: int, attempt: int) -> int:
     """The trial seed of ``attempt`` on world ``world_index`` (stable across runs)."""
     return int(base) * 1_000_003 + int(world_index) * 100 + int(attempt)
+
+
+def attempt_dynamics(config: RecordConfig, seed: int) -> Any:
+    """The dynamics of one attempt: the configuration's, its latencies and time constants scaled by one factor
+    drawn from ``[1 - dynamics_jitter, 1 + dynamics_jitter]`` with ``seed`` (the same attempt, the same robot)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    dyn = config.dynamics
+    if config.dynamics_jitter <= 0:
+        return dyn
+    k = float(np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x4459]).uniform(1 - config.dynamics_jitter,
+                                                                            1 + config.dynamics_jitter))
+    return replace(dyn, name="%s*%.3f" % (dyn.name, k), latency=dyn.latency * k, tau_v=dyn.tau_v * k,
+                   tau_w=dyn.tau_w * k, scan_latency=dyn.scan_latency * k).check()
 
 
 def bag_name(world_index: int, attempt: int) -> str:
@@ -144,6 +173,7 @@ def record_world(worlds_dir: str, index: int, out_dir: str, config: RecordConfig
     """
     from lics.barn import TrialConfig, run_trial
     from lics.planning.base import make_planner
+    from lics.sim import SimConfig
     from lics.world import load_world
 
     t0 = time.perf_counter()
@@ -161,8 +191,10 @@ def record_world(worlds_dir: str, index: int, out_dir: str, config: RecordConfig
             attempts.append({"attempt": a, "outcome": "existing", "bag": os.path.basename(path)})
             continue
         seed = attempt_seed(config.seed, index, a)
+        dynamics = attempt_dynamics(config, seed)
         trial = TrialConfig(max_v=config.max_v, max_w=config.max_w, control_rate=config.control_rate,
-                            timeout=config.timeout, lookahead=config.lookahead, seed=seed, exec_noise=config.noise)
+                            timeout=config.timeout, lookahead=config.lookahead, seed=seed, exec_noise=config.noise,
+                            sim=SimConfig(dynamics=dynamics))
         steps: List[Any] = []
         ta = time.perf_counter()
         result = run_trial(world, _make_expert(config), make_planner(config.planner, world=world), trial, safety=None,
@@ -179,7 +211,8 @@ def record_world(worlds_dir: str, index: int, out_dir: str, config: RecordConfig
                 extra={"control_rate": config.control_rate, "attempt": a, "worlds_dir": os.path.abspath(worlds_dir),
                        "optimal_time": float(result.optimal_time), "driver": config.driver or config.expert,
                        "driver_options": {k: str(v) for k, v in config.driver_options.items()},
-                       "expert_options": {k: str(v) for k, v in _expert_options(config).items()}},
+                       "expert_options": {k: str(v) for k, v in _expert_options(config).items()},
+                       "dynamics": dynamics.to_dict()},
             )
             write_trial_bag(path, steps, meta, compression=config.compression)
             rec["bag"] = os.path.basename(path)
