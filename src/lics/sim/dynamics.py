@@ -67,7 +67,7 @@ class Dynamics:
     max_acc_v: float = 20.0
     max_acc_w: float = 25.0
 
-    def check(self) -> "Dynamics":
+    def check(self) -> Dynamics:
         """Raises :class:`DynamicsError` naming the first value out of range; returns ``self``."""
         for key, lo, hi in (("latency", 0.0, 1.0), ("tau_v", 0.0, 2.0), ("tau_w", 0.0, 2.0),
                             ("w_gain", 0.1, 3.0), ("scan_latency", 0.0, 1.0), ("max_acc_v", 0.1, 100.0),
@@ -183,7 +183,8 @@ def resolve_dynamics(spec: Union[None, str, Dynamics, Mapping[str, Any]] = None,
     elif isinstance(spec, Mapping):
         unknown = sorted(set(spec) - set(DYNAMICS_KEYS) - {"name"})
         if unknown:
-            raise DynamicsError("unknown dynamics key(s) %s; known: %s" % (", ".join(unknown), ", ".join(DYNAMICS_KEYS)))
+            raise DynamicsError("unknown dynamics key(s) %s; known: %s"
+                                % (", ".join(unknown), ", ".join(DYNAMICS_KEYS)))
         base = Dynamics(name=str(spec.get("name", "custom")),
                         **{k: _number(k, v) for k, v in spec.items() if k != "name"})
     else:
