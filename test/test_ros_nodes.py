@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from lics.ros.lics_node import LicsController, LicsNodeError, NodeConfig, _Trigger, build_policy
+from lics.ros.monitors import DelayEstimator
 from lics.ros.noise_node import NoiseConfig, NoiseError, NoiseInjector
 from lics.ros.params import ParamError, dict_getter, load_config
 from lics.ros.planner_node import PlannerNodeConfig, build_planner
@@ -277,6 +278,51 @@ def test_new_goal_resets_the_policy():
     ctl = _ready(policy)
     ctl.set_goal(np.array([1.0, 2.0]))
     assert policy.resets == 1 and np.allclose(ctl.goal, [1.0, 2.0])
+
+
+def test_the_policy_gets_the_measured_delay_and_the_actuation_latency():
+    policy = RecordingPolicy()
+    ctl = _ready(policy, actuation_latency=0.05)
+    ctl.step(1.04)
+    first = policy.seen[-1]
+    assert first.stamp == 1.04 and first.scan.stamp == 1.0
+    # before any measurement: the scan's age at the step, a lower bound
+    assert first.extras == {"delay": pytest.approx(0.04), "actuation_latency": 0.05}
+    for i, d in enumerate([0.03, 0.05, 0.04, 0.30, 0.04]):  # one slow step does not move the median
+        assert ctl.record_delay(2.0 + i + d, 2.0 + i)
+    ctl.step(1.05)
+    assert policy.seen[-1].extras["delay"] == pytest.approx(0.04)
+    assert not ctl.record_delay(1.0, 2.0) and not ctl.record_delay(1.0, 0.0)  # negative; a scan without a stamp
+    assert not ctl.record_delay(math.nan, 1.0) and ctl.delay.count == 5
+    ctl.step(0.5)  # the clock moved backwards: the measurements are from another time base
+    assert ctl.delay.count == 5 and len(ctl.delay.values) == 0 and math.isnan(ctl.delay.estimate())
+
+
+def test_delay_estimator_median_window():
+    est = DelayEstimator(window=4)
+    assert math.isnan(est.estimate()) and est.estimate(0.1) == 0.1
+    for d in (0.01, 0.02, 0.03, 0.04, 0.05, 0.06):
+        est.update(10.0 + d, 10.0)
+    assert list(est.values) == pytest.approx([0.03, 0.04, 0.05, 0.06]) and est.estimate() == pytest.approx(0.045)
+    assert est.last == pytest.approx(0.06) and est.count == 6
+    assert not est.update(20.0, 10.0), "a 10 s delay is a bad stamp, not a delay"
+    with pytest.raises(ValueError, match="window"):
+        DelayEstimator(window=0)
+    with pytest.raises(ParamError, match="actuation_latency"):
+        load_config(NodeConfig, dict_getter({"actuation_latency": -0.1}))
+    assert NodeConfig().actuation_latency == 0.03
+
+
+def test_the_node_modules_export_the_old_names():
+    import lics.ros.controller as controller
+    import lics.ros.lics_node as node
+    import lics.ros.monitors as monitors
+
+    for mod in (controller, monitors):
+        for name in mod.__all__:
+            assert getattr(node, name) is getattr(mod, name), name
+    assert node._Trigger is controller.Trigger and node._ScanError is monitors.ScanError
+    assert node._canonical_spec is monitors.canonical_spec
 
 
 def test_trigger_keeps_the_average_rate_phase_locked_to_scans():

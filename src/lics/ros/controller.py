@@ -23,12 +23,13 @@ import numpy as np
 from lics.geometry import LocalGoal, local_goal
 from lics.input_checks import OdometryJumpDetector, stamp_problem
 from lics.policies import Policy, make_policy
-from lics.ros.monitors import prepare_scan, safety_problem
+from lics.ros.monitors import DelayEstimator, prepare_scan, safety_problem
 from lics.runtime.warm import warm_kernels
 from lics.safety import BlindScanMonitor
 from lics.types import STOP, Action, Observation, Path, Pose2D, Scan
 
 __all__ = [
+    "DELAY_WINDOW",
     "ERROR_PROBLEMS",
     "LOOKAHEAD_POLICIES",
     "LicsController",
@@ -38,6 +39,9 @@ __all__ = [
     "Trigger",
     "build_policy",
 ]
+
+# The scan-to-command delay given to the policy is the median of this many recent measurements (1 s at 20 Hz).
+DELAY_WINDOW = 20
 
 # Problems logged once as an error (until they clear) instead of a throttled warning.
 ERROR_PROBLEMS = ("safety_gone", "policy_fault")
@@ -97,6 +101,9 @@ class NodeConfig:
             ``/move_base_simple/goal`` at start (the paper's stack sends the BARN goal itself).
         goal_x, goal_y: that goal, m (BARN: (0, 10) in odom).
         predicted_path_time: length of the predicted arc on ``/lics/predicted_path``, s.
+        actuation_latency: the time from publishing a command until the wheels act on it (transport, the safety
+            check, the base controller's cycle), s; given to the policy as ``Observation.extras
+            ["actuation_latency"]`` (the node cannot measure it: it ends outside the node).
     """
 
     policy: str = "lics"
@@ -134,6 +141,7 @@ class NodeConfig:
     goal_x: float = 0.0
     goal_y: float = 10.0
     predicted_path_time: float = 1.0
+    actuation_latency: float = 0.03
 
     def check(self) -> NodeConfig:
         """Raises :class:`LicsNodeError` naming the first invalid value; returns ``self``."""
@@ -146,7 +154,7 @@ class NodeConfig:
             if not (math.isfinite(val) and val > 0):
                 raise LicsNodeError("lics_node ~%s=%r must be a positive finite number" % (name, val))
         for name in ("laser_clip", "plan_timeout", "stamp_tolerance", "odom_jump_speed", "odom_jump_turn_rate",
-                     "jump_hold", "goal_tolerance", "safety_timeout"):
+                     "jump_hold", "goal_tolerance", "safety_timeout", "actuation_latency"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val >= 0):
                 raise LicsNodeError("lics_node ~%s=%r must be >= 0 (0 disables it)" % (name, val))
@@ -269,6 +277,7 @@ class LicsController:
         max_speed = config.odom_jump_speed or 1.5 * config.max_v + 0.5
         max_turn = config.odom_jump_turn_rate or 1.5 * config.max_w + 1.0
         self.jumps = OdometryJumpDetector(max_speed, max_turn)
+        self.delay = DelayEstimator(DELAY_WINDOW)  # scan-to-command delay, from stamps (record_delay)
         warm_kernels()  # the local goal of every step is a numba kernel: loaded now, not on the first scan
 
     # -- inputs --------------------------------------------------------------------------------------------
@@ -349,6 +358,24 @@ class LicsController:
     def set_safety_heartbeat(self, now: float) -> None:
         self.heartbeat_time = now
 
+    def record_delay(self, published: float, scan_stamp: float) -> bool:
+        """One measured scan-to-command delay: a command computed from the scan stamped ``scan_stamp`` was
+        published at ``published`` (both ROS time, s). Returns False when the value was refused (see
+        :class:`~lics.ros.monitors.DelayEstimator`)."""
+        if not scan_stamp > 0:
+            return False
+        return self.delay.update(published, scan_stamp)
+
+    def delay_estimate(self, now: float) -> float:
+        """The scan-to-command delay the next command will have, s: the median of the measured ones, or before
+        the first measurement the age of the latest scan at ``now`` (a lower bound)."""
+        est = self.delay.estimate()
+        if math.isfinite(est):
+            return est
+        if self.scan is not None and self.scan.stamp > 0:
+            return max(0.0, now - self.scan.stamp)
+        return 0.0
+
     def _reset_policy(self) -> None:
         try:
             self.policy.reset()
@@ -367,6 +394,7 @@ class LicsController:
         self.plan_time = now if self.plan is not None else -math.inf
         self.heartbeat_time = -math.inf if self.heartbeat_time > now else self.heartbeat_time
         self.jump_time = -math.inf
+        self.delay.reset()
         return msg
 
     # -- the step ------------------------------------------------------------------------------------------
@@ -419,7 +447,8 @@ class LicsController:
                         self.goal[0], self.goal[1], dist, cfg.goal_tolerance)
                 return StepOutput(STOP, "", "", lg, pose, stamp)
         obs = Observation(
-            scan=self.scan, pose=pose, velocity=self.velocity, plan=self.plan, goal=self.goal, stamp=now
+            scan=self.scan, pose=pose, velocity=self.velocity, plan=self.plan, goal=self.goal, stamp=now,
+            extras={"delay": self.delay_estimate(now), "actuation_latency": cfg.actuation_latency},
         )
         try:
             action = self.policy.act(obs)

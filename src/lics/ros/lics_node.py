@@ -15,6 +15,11 @@ Control timing: by default (``trigger: scan``) a control step runs in the scan c
 arrives and a step is due, keeping an average of ``rate`` Hz phase-locked to the scans (so the command leaves
 within a millisecond or two of the scan); a timer at ``rate`` also steps when scans stop, which commands zero
 velocity because the scan is stale. ``trigger: timer`` runs every step from the timer instead.
+
+Delay: after each command made from a scan the node measures its scan-to-command delay from the stamps (the time
+the command is published minus the scan's ``header.stamp``); the median of the last ``DELAY_WINDOW`` goes to the
+policy as ``Observation.extras["delay"]`` (with ``~actuation_latency`` as ``extras["actuation_latency"]``), and
+to ``~delay`` (std_msgs/Float64, s, latched, every 0.5 s of ROS time while it is measured) and the debug log.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import numpy as np
 
 from lics.policies import Policy
 from lics.ros.controller import (
+    DELAY_WINDOW,
     ERROR_PROBLEMS,
     LOOKAHEAD_POLICIES,
     LicsController,
@@ -36,7 +42,7 @@ from lics.ros.controller import (
     Trigger,
     build_policy,
 )
-from lics.ros.monitors import ScanError, canonical_spec, prepare_scan, safety_problem
+from lics.ros.monitors import DelayEstimator, ScanError, canonical_spec, prepare_scan, safety_problem
 from lics.types import STOP, Path, Pose2D
 
 # The names these had when they lived in this module.
@@ -44,7 +50,11 @@ _Trigger = Trigger
 _ScanError = ScanError
 _canonical_spec = canonical_spec
 
+DELAY_PERIOD = 0.5  # s of ROS time between two messages on ~delay
+
 __all__ = [
+    "DELAY_WINDOW",
+    "DelayEstimator",
     "ERROR_PROBLEMS",
     "LOOKAHEAD_POLICIES",
     "LicsController",
@@ -73,7 +83,7 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         from nav_msgs.msg import Odometry
         from nav_msgs.msg import Path as PathMsg
         from sensor_msgs.msg import LaserScan
-        from std_msgs.msg import Header
+        from std_msgs.msg import Float64, Header
 
         from lics.ros.rosutil import Throttle
 
@@ -97,6 +107,10 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         self.goal_viz_pub = rospy.Publisher("/lics/local_goal", PointStamped, queue_size=1)
         self.path_viz_pub = rospy.Publisher("/lics/predicted_path", PathMsg, queue_size=1)
         self.goal_pub = rospy.Publisher("/move_base_simple/goal", PoseStamped, queue_size=1, latch=True)
+        self.delay_pub = rospy.Publisher("~delay", Float64, queue_size=1, latch=True)
+        self._float_msg = Float64
+        self.delay_time = -math.inf  # when ~delay was last published (ROS time)
+        self.delay_count = 0  # measurements then
         rospy.Subscriber(config.odom_topic, Odometry, self._on_odom, queue_size=1, tcp_nodelay=True)
         rospy.Subscriber(config.plan_topic, PathMsg, self._on_plan, queue_size=1)
         rospy.Subscriber("/move_base_simple/goal", PoseStamped, self._on_simple_goal, queue_size=1)
@@ -260,6 +274,8 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
             out = StepOutput(STOP, "internal", msg, raw=not self.cfg.watches_safety)
         if out.raw:
             self.cmd_pub.publish(action_to_twist(out.action))
+            if not out.problem and out.scan_stamp > 0:  # a command made from a scan: how old that scan now is
+                self.controller.record_delay(self._now(), out.scan_stamp)
         elif self.stop_pub is not None:
             self.stop_pub.publish(action_to_twist(STOP))
         if out.problem in ERROR_PROBLEMS:
@@ -279,6 +295,10 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
             self._publish_viz(out, now)
         except Exception as exc:
             self._report("viz", "could not publish the RViz topics: %s" % exc)
+        try:
+            self._publish_delay(now)
+        except Exception as exc:
+            self._report("delay", "could not publish ~delay: %s" % exc)
 
     def _publish_viz(self, out: StepOutput, now: float) -> None:
         from lics.ros.convert import arc_points, path_to_msg, point_stamped
@@ -289,6 +309,19 @@ class LicsNode:  # pragma: no cover - exercised by the rostests
         if out.pose is not None and self.path_viz_pub.get_num_connections():
             pts = arc_points(out.pose, out.action, self.cfg.predicted_path_time)
             self.path_viz_pub.publish(path_to_msg(Path(pts, self.cfg.odom_frame), now))
+
+    def _publish_delay(self, now: float) -> None:
+        """The measured scan-to-command delay on ``~delay`` (its median, s) and at debug level, every
+        ``DELAY_PERIOD`` of ROS time."""
+        est = self.controller.delay
+        if est.count == self.delay_count or (self.delay_time <= now < self.delay_time + DELAY_PERIOD):
+            return
+        self.delay_time, self.delay_count = now, est.count
+        median = est.estimate()
+        self.delay_pub.publish(self._float_msg(data=median))
+        self.rospy.logdebug("lics_node: scan-to-command delay %.1f ms (median of the last %d), last %.1f ms; "
+                            "actuation latency %.1f ms (~actuation_latency)", 1e3 * median, len(est.values),
+                            1e3 * est.last, 1e3 * self.cfg.actuation_latency)
 
     def _report(self, kind: str, message: str) -> None:
         if self.throttle(kind):

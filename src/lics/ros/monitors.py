@@ -5,6 +5,8 @@ still there.
   (:class:`lics.safety.BlindScanMonitor`) or too many beams without data in the front sector; cleans and
   resamples the rest (no data reads as an obstacle, never as free space).
 - :func:`safety_problem`: the safety check's heartbeat is missing (never seen, or older than ``safety_timeout``).
+- :class:`DelayEstimator`: the node's own scan-to-command delay, measured from stamps (the time a command is
+  published minus the header stamp of the scan it was computed from), as the median of the recent ones.
 
 The controller (:mod:`lics.ros.controller`) calls them every scan / every step; stamps (:func:`lics.input_checks
 .stamp_problem`) and odometry jumps (:class:`lics.input_checks.OdometryJumpDetector`) have their own modules.
@@ -13,7 +15,8 @@ The controller (:mod:`lics.ros.controller`) calls them every scan / every step; 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Dict, Tuple
+from collections import deque
+from typing import TYPE_CHECKING, Deque, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -24,7 +27,7 @@ from lics.types import BARN_SCAN, Scan, ScanSpec
 if TYPE_CHECKING:  # pragma: no cover
     from lics.ros.controller import NodeConfig
 
-__all__ = ["ScanError", "canonical_spec", "prepare_scan", "safety_problem"]
+__all__ = ["DelayEstimator", "ScanError", "canonical_spec", "prepare_scan", "safety_problem"]
 
 
 class ScanError(ValueError):
@@ -111,3 +114,54 @@ def safety_problem(cfg: NodeConfig, now: float, heartbeat_time: float) -> Tuple[
                                                      cfg.safety_timeout))
     return "safety_waiting", ("safety check not running: no heartbeat on %s yet: raw commands held back, zero on "
                               "/cmd_vel" % cfg.safety_heartbeat_topic)
+
+
+class DelayEstimator:
+    """A running estimate of the scan-to-command delay: the median of the last ``window`` measurements.
+
+    A measurement is ``published - scan_stamp`` (s, ROS time): how old the scan's data was when the command made
+    from it left the node (the scan's age on arrival, the wait for the step, the policy's compute). The median
+    keeps one slow step (a garbage collection, a replan) from moving the estimate. Measurements that cannot be
+    delays (negative, non-finite, or above ``max_delay``: a clock that jumped, a bad stamp) are not counted.
+
+    Args:
+        window: how many recent measurements the median is taken over.
+        max_delay: larger values are refused, s.
+    """
+
+    def __init__(self, window: int = 20, max_delay: float = 5.0) -> None:
+        if window < 1:
+            raise ValueError("DelayEstimator window=%r must be >= 1" % (window,))
+        self.window = int(window)
+        self.max_delay = float(max_delay)
+        self.values: Deque[float] = deque(maxlen=self.window)
+        self.last = math.nan
+        self.count = 0
+        self._estimate: Optional[float] = None
+
+    def update(self, published: float, scan_stamp: float) -> bool:
+        """Adds one measurement; returns False when it was refused."""
+        d = float(published) - float(scan_stamp)
+        if not (math.isfinite(d) and 0.0 <= d <= self.max_delay):
+            return False
+        self.values.append(d)
+        self.last = d
+        self.count += 1
+        self._estimate = None
+        return True
+
+    def estimate(self, default: float = math.nan) -> float:
+        """The median of the recent measurements, s (``default`` before the first one)."""
+        if not self.values:
+            return default
+        if self._estimate is None:
+            v = sorted(self.values)
+            n = len(v)
+            self._estimate = v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+        return self._estimate
+
+    def reset(self) -> None:
+        """Forgets every measurement (the clock jumped: the old ones are from another time base)."""
+        self.values.clear()
+        self.last = math.nan
+        self._estimate = None
