@@ -7,6 +7,8 @@
   <arg name="scene" default="" doc="test scene instead of a world: empty | wall"/>
   <arg name="real_time_factor" default="4.0" doc="simulated seconds per wall second (> 1 allowed)"/>
   <arg name="scan_rate" default="20.0" doc="Hz (the BARN Jackal's laser runs at 50)"/>
+  <arg name="dynamics" default="gazebo" doc="the robot's dynamics profile: gazebo | ideal | stress (lics.sim.dynamics)"/>
+  <arg name="dynamics_opt" default="" doc="overrides of its values, e.g. 'latency=0.1,tau_v=0.25'"/>
   <arg name="policy" default="lics"/>
   <arg name="model" default="$(find lics)/models/lics.pt"/>
   <arg name="max_v" default="1.4"/>
@@ -33,6 +35,8 @@
     <param name="scene" value="$(arg scene)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
     <param name="scan_rate" value="$(arg scan_rate)"/>
+    <param name="dynamics" value="$(arg dynamics)"/>
+    <param name="dynamics_opt" type="str" value="$(arg dynamics_opt)"/>
   </node>
 
   <include file="$(find lics)/launch/lics.launch">

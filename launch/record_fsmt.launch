@@ -19,6 +19,8 @@
   <arg name="bag" default="$(optenv ROS_HOME /tmp)/lics_demo.bag" doc="output bag (uncompressed)"/>
   <arg name="out" default=""/>
   <arg name="trial_required" default="true"/>
+  <arg name="dynamics" default="gazebo" doc="the robot's dynamics profile: gazebo | ideal | stress"/>
+  <arg name="dynamics_opt" default="" doc="overrides of its values, e.g. 'latency=0.1'"/>
 
   <include file="$(find lics)/launch/barn_sim.launch">
     <arg name="world_idx" value="$(arg world_idx)"/>
@@ -34,6 +36,8 @@
     <arg name="use_safety" value="false"/>
     <arg name="cmd_topic" value="/lics/expert_cmd"/>
     <arg name="trial_required" value="$(arg trial_required)"/>
+    <arg name="dynamics" value="$(arg dynamics)"/>
+    <arg name="dynamics_opt" value="$(arg dynamics_opt)"/>
   </include>
 
   <node pkg="lics" type="noise_injector" name="noise_injector" output="screen">

@@ -30,6 +30,8 @@
   <arg name="timeout" default="100.0" doc="sim: trial time limit, s of simulated time"/>
   <arg name="trial_required" default="true" doc="sim: the recording ends with the trial"/>
   <arg name="out" default="" doc="sim: out.txt to append the trial's result line to"/>
+  <arg name="dynamics" default="gazebo" doc="sim: the robot's dynamics profile: gazebo | ideal | stress"/>
+  <arg name="dynamics_opt" default="" doc="sim: overrides of its values, e.g. 'latency=0.1'"/>
   <arg name="view" default="true" doc="keyboard: draw the driver's view (scan, local goal) in the terminal"/>
   <!-- With the keyboard the terminal shows the driver's view: the other nodes log to files (~/.ros/log). -->
   <arg name="node_output" value="$(eval 'log' if arg('driver') == 'keyboard' and arg('view') else 'screen')"/>
@@ -42,6 +44,8 @@
       <param name="world_idx" value="$(arg world_idx)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="real_time_factor" value="$(arg real_time_factor)"/>
+      <param name="dynamics" value="$(arg dynamics)"/>
+      <param name="dynamics_opt" type="str" value="$(arg dynamics_opt)"/>
     </node>
     <node pkg="lics" type="global_planner" name="global_planner" output="$(arg node_output)">
       <rosparam command="load" file="$(find lics)/config/global_planner.yaml"/>

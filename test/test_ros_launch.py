@@ -59,6 +59,14 @@ def test_barn_sim_launch_runs_a_trial_in_sim_time():
     assert nodes["barn_trial"].required and nodes["barn_sim"].required
     # The watchdog budget stays 0.15 s of wall time when simulated time runs 3x faster.
     assert params["/safety_check/cmd_timeout"] == pytest.approx(0.45)
+    # The robot's dynamics: the Gazebo-fitted profile unless told otherwise.
+    assert params["/barn_sim/dynamics"] == "gazebo" and params["/barn_sim/dynamics_opt"] == ""
+    _, params = _load("barn_sim.launch", "dynamics:=stress", "dynamics_opt:=latency=0.1,tau_v=0.25")
+    assert params["/barn_sim/dynamics"] == "stress" and params["/barn_sim/dynamics_opt"] == "latency=0.1,tau_v=0.25"
+    _, params = _load("record_fsmt.launch", "dynamics:=ideal")
+    assert params["/barn_sim/dynamics"] == "ideal"
+    _, params = _load("record_joystick.launch", "sim:=true", "dynamics_opt:=latency=0.05")
+    assert params["/barn_sim/dynamics"] == "gazebo" and params["/barn_sim/dynamics_opt"] == "latency=0.05"
 
 
 def test_jackal_launch_uses_move_base_resampling_and_one_metre_lookahead():

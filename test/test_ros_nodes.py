@@ -451,6 +451,33 @@ def test_sim_node_config_validation():
         load_config(SimNodeConfig, dict_getter({"scan_rate": 500.0}))
 
 
+def test_sim_node_dynamics_default_gazebo_with_overrides():
+    from lics.sim.dynamics import PROFILES
+
+    assert load_config(SimNodeConfig, dict_getter({})).resolved_dynamics() == PROFILES["gazebo"]
+    assert load_config(SimNodeConfig, dict_getter({"dynamics": "ideal"})).resolved_dynamics().is_ideal
+    d = load_config(SimNodeConfig, dict_getter({"dynamics_opt": "latency=0.1,tau_v=0.25"})).resolved_dynamics()
+    assert (d.name, d.latency, d.tau_v, d.tau_w) == ("gazebo+latency=0.1,tau_v=0.25", 0.1, 0.25, 0.1)
+    for opt in ("latency=0.1 tau_v=0.25", ["latency=0.1", "tau_v=0.25"], {"latency": 0.1, "tau_v": "0.25"}):
+        assert load_config(SimNodeConfig, dict_getter({"dynamics_opt": opt})).resolved_dynamics() == d, opt
+    assert load_config(SimNodeConfig, dict_getter({"dynamics": "stress", "dynamics_opt": {}})).resolved_dynamics() \
+        == PROFILES["stress"]
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"dynamics": "gazbo"}, r"~dynamics='gazbo': unknown dynamics profile 'gazbo'; known: gazebo, ideal, stress"),
+    ({"dynamics": ""}, r"~dynamics='' must name a dynamics profile \(gazebo, ideal, stress\)"),
+    ({"dynamics_opt": "latncy=0.1"}, r"~dynamics_opt='latncy=0.1': unknown dynamics key\(s\) latncy; known: latency"),
+    ({"dynamics_opt": "latency=fast"}, r"~dynamics_opt='latency=fast': dynamics latency='fast' is not a number"),
+    ({"dynamics_opt": "latency=5"}, r"~dynamics_opt='latency=5': dynamics latency=5.0 must be a number in \[0, 1\]"),
+    ({"dynamics_opt": "latency"}, r"~dynamics_opt='latency': item 'latency' must be KEY=VALUE"),
+    ({"dynamics_opt": 3}, r"~dynamics_opt=3 must be a string \"KEY=VALUE,KEY=VALUE\""),
+])
+def test_sim_node_bad_dynamics_names_the_value_and_what_was_expected(params, match):
+    with pytest.raises(ParamError, match=match):
+        load_config(SimNodeConfig, dict_getter(params))
+
+
 # --- fault injection (the fault relay's core) and the launch files' answer to dead nodes ------------------------
 
 

@@ -5,7 +5,8 @@ Serves the ``move_base`` action (move_base_msgs/MoveBaseAction) and ``/move_base
 planner (A* on a rolling costmap, the world's reference path, or the straight segment) and publishes
 ``nav_msgs/Path`` on the plan topic (default ``/move_base/GlobalPlanner/plan``, as move_base names it). The
 action succeeds when the robot is within ``goal_tolerance`` of the goal. On a robot that runs a real move_base
-this node is not started.
+this node is not started. The action server survives ROS time moving backwards (a simulator reset, a looping bag):
+it keeps publishing ``/move_base/status`` and accepts new goals (:mod:`lics.ros.action_server`).
 """
 
 from __future__ import annotations
@@ -103,7 +104,6 @@ class GlobalPlannerNode:  # pragma: no cover - exercised by the rostests
     """Scans and odometry into the planner; the move_base action and simple goal in; the plan out."""
 
     def __init__(self, config: PlannerNodeConfig, planner: Any) -> None:
-        import actionlib
         import rospy
         import tf2_ros
         from geometry_msgs.msg import PoseStamped
@@ -112,6 +112,7 @@ class GlobalPlannerNode:  # pragma: no cover - exercised by the rostests
         from nav_msgs.msg import Path as PathMsg
         from sensor_msgs.msg import LaserScan
 
+        from lics.ros.action_server import TimeJumpSafeActionServer
         from lics.ros.rosutil import Throttle
 
         self.rospy = rospy
@@ -133,7 +134,10 @@ class GlobalPlannerNode:  # pragma: no cover - exercised by the rostests
 
         self.jumps = OdometryJumpDetector(config.odom_jump_speed, config.odom_jump_turn_rate)
         self.plan_pub = rospy.Publisher(config.plan_topic, PathMsg, queue_size=1, latch=True)
-        self.server = actionlib.SimpleActionServer(config.action_name, MoveBaseAction, auto_start=False)
+        # actionlib's own SimpleActionServer stops publishing its status and refuses every new goal once ROS time
+        # has moved backwards (lics.ros.action_server says why); this one goes on.
+        self.server = TimeJumpSafeActionServer(config.action_name, MoveBaseAction, log_name="global_planner",
+                                               on_time_jump=self._on_time_jump)
         self.server.register_goal_callback(self._on_action_goal)
         self.server.register_preempt_callback(self._on_preempt)
         rospy.Subscriber(config.odom_topic, Odometry, self._on_odom, queue_size=1)
@@ -142,6 +146,12 @@ class GlobalPlannerNode:  # pragma: no cover - exercised by the rostests
         self.server.start()
         rospy.loginfo("global_planner: %s planner, plan on %s, action %s", getattr(planner, "name", "?"),
                       config.plan_topic, config.action_name)
+
+    def _on_time_jump(self, _back: float) -> None:
+        """ROS time moved backwards (seen by the action server's status timer): odometry stamps restart."""
+        with self.lock:
+            self.jumps.reset()
+            self.last_update = self.last_publish = -math.inf
 
     # -- goals ---------------------------------------------------------------------------------------------
     def _goal_in_odom(self, pose_stamped) -> Optional[np.ndarray]:

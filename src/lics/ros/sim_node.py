@@ -7,14 +7,21 @@ ground truth ``/barn_sim/ground_truth`` (nav_msgs/Odometry in the world frame) a
 Subscribes ``/cmd_vel``. Simulated time advances at ``real_time_factor`` × wall time (> 1 is faster than real
 time) in physics ticks of ``1 / physics_rate`` s; the robot holds the last command (zero after ``cmd_timeout``,
 like the Jackal's base controller).
+
+The robot's dynamics (:mod:`lics.sim.dynamics`: command latency, velocity lags, turn gain, scan age) come from
+``~dynamics`` (a profile: ``gazebo``, the default, ``ideal`` or ``stress``) with ``~dynamics_opt`` on top
+(``"latency=0.1,tau_v=0.25"`` or a dict); the node logs them once and publishes them (JSON of
+:meth:`~lics.sim.dynamics.Dynamics.to_dict`, latched) on ``/barn_sim/dynamics``. Scans are stamped with the
+time of the sweep (``scan_latency`` before the clock under such dynamics).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Dict, Optional
 
 from lics.types import STOP, Action, Pose2D, ScanSpec
 
@@ -44,6 +51,10 @@ class SimNodeConfig:
         clock_start: simulated time of the first tick, s (ROS treats time 0 as "no clock yet").
         odom_frame, base_frame, laser_frame: frame names.
         laser_x, laser_z: laser mount on base_link, m.
+        dynamics: the robot's dynamics profile (:data:`lics.sim.dynamics.PROFILES`: ``gazebo``, ``ideal``,
+            ``stress``).
+        dynamics_opt: overrides of its values: ``"latency=0.1,tau_v=0.25"`` (commas or spaces between
+            ``KEY=VALUE`` items), a list of such items, or a dict ``{latency: 0.1}``; empty: none.
     """
 
     worlds_dir: str = ""
@@ -63,6 +74,8 @@ class SimNodeConfig:
     laser_frame: str = "front_laser"
     laser_x: float = 0.055
     laser_z: float = 0.24
+    dynamics: str = "gazebo"
+    dynamics_opt: Any = ""
 
     def check(self) -> SimNodeConfig:
         for name in ("real_time_factor", "physics_rate", "scan_rate", "odom_rate", "clock_start"):
@@ -79,7 +92,55 @@ class SimNodeConfig:
             raise SimNodeError("barn_sim ~scan_noise=%r must be >= 0" % (self.scan_noise,))
         if self.beams < 2:
             raise SimNodeError("barn_sim ~beams=%r must be >= 2" % (self.beams,))
+        self.resolved_dynamics()
         return self
+
+    def dynamics_overrides(self) -> Dict[str, Any]:
+        """``~dynamics_opt`` as a dict (keys and numbers not yet checked: :meth:`resolved_dynamics` does).
+
+        Raises:
+            SimNodeError: not a string, a list of strings or a dict; an item without ``=``.
+        """
+        opt = self.dynamics_opt
+        if opt is None or opt == "" or opt == [] or opt == {}:
+            return {}
+        if isinstance(opt, dict):
+            return {str(k).strip(): v for k, v in opt.items()}
+        if isinstance(opt, str):
+            items = [i for i in opt.replace(",", " ").replace(";", " ").split() if i]
+        elif isinstance(opt, (list, tuple)) and all(isinstance(i, str) for i in opt):
+            items = [i.strip() for i in opt if i.strip()]
+        else:
+            raise SimNodeError("barn_sim ~dynamics_opt=%r must be a string \"KEY=VALUE,KEY=VALUE\" "
+                               "(e.g. \"latency=0.1,tau_v=0.25\"), a list of KEY=VALUE strings or a dict" % (opt,))
+        out: Dict[str, Any] = {}
+        for item in items:
+            key, sep, val = item.partition("=")
+            if not sep or not key.strip():
+                raise SimNodeError("barn_sim ~dynamics_opt=%r: item %r must be KEY=VALUE, e.g. \"latency=0.1\""
+                                   % (opt, item))
+            out[key.strip()] = val.strip()
+        return out
+
+    def resolved_dynamics(self):
+        """The :class:`lics.sim.dynamics.Dynamics` of ``~dynamics`` + ``~dynamics_opt``.
+
+        Raises:
+            SimNodeError: an unknown profile or key, a value that is not a number or out of its range; the text
+                names the parameter, the value and what is expected.
+        """
+        from lics.sim.dynamics import DynamicsError, profile_names, resolve_dynamics
+
+        if not isinstance(self.dynamics, str) or not self.dynamics:
+            raise SimNodeError("barn_sim ~dynamics=%r must name a dynamics profile (%s)"
+                               % (self.dynamics, ", ".join(profile_names())))
+        overrides = self.dynamics_overrides()
+        try:
+            return resolve_dynamics(self.dynamics, overrides)
+        except DynamicsError as exc:
+            which = "~dynamics=%r" % self.dynamics if self.dynamics not in profile_names() else \
+                "~dynamics_opt=%r" % (self.dynamics_opt,)
+            raise SimNodeError("barn_sim %s: %s" % (which, exc)) from None
 
     def scan_spec(self) -> ScanSpec:
         return ScanSpec(beams=self.beams, mount=Pose2D(self.laser_x, 0.0, 0.0))
@@ -113,7 +174,7 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
         from nav_msgs.msg import Odometry
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import LaserScan
-        from std_msgs.msg import Bool
+        from std_msgs.msg import Bool, String
 
         from lics.ros.worlds import select_world
         from lics.sim import SimConfig, Simulator
@@ -122,7 +183,9 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
         self.rospy = rospy
         self.cfg = config
         self.world = select_world(config.worlds_dir, config.world_idx, config.seed, config.scene)
-        sim_cfg = dataclasses.replace(SimConfig(), scan=config.scan_spec(), scan_noise=config.scan_noise)
+        self.dynamics = config.resolved_dynamics()
+        sim_cfg = dataclasses.replace(SimConfig(), scan=config.scan_spec(), scan_noise=config.scan_noise,
+                                      dynamics=self.dynamics)
         self.sim = Simulator(self.world, sim_cfg, seed=config.seed)
         self.sim.reset(Pose2D(*BARN_START_WORLD))
         self.cmd = STOP
@@ -133,6 +196,8 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
         self.truth_pub = rospy.Publisher("/barn_sim/ground_truth", Odometry, queue_size=1)
         self.collision_pub = rospy.Publisher("/collision", Bool, queue_size=1)
         self.contact_pub = rospy.Publisher("/barn_sim/collision_point", PointStamped, queue_size=1, latch=True)
+        self.dynamics_pub = rospy.Publisher("/barn_sim/dynamics", String, queue_size=1, latch=True)
+        self.dynamics_pub.publish(String(data=json.dumps(self.dynamics.to_dict(), sort_keys=True)))
         self.tf_pub = tf2_ros.TransformBroadcaster()
         self.static_tf = tf2_ros.StaticTransformBroadcaster()
         rospy.Subscriber("/cmd_vel", Twist, self._on_cmd, queue_size=1, tcp_nodelay=True)
@@ -141,6 +206,12 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
             "barn_sim: %s (%d cylinders), %.1fx real time, scan %g Hz, physics %g Hz",
             self.world.name, self.world.cylinders.shape[0], config.real_time_factor, config.scan_rate,
             config.physics_rate,
+        )  # fmt: skip
+        d = self.dynamics
+        rospy.loginfo(
+            "barn_sim: dynamics %s: latency %g s, tau_v %g s, tau_w %g s, w_gain %g, scan_latency %g s, "
+            "max_acc_v %g m/s^2, max_acc_w %g rad/s^2", d.name, d.latency, d.tau_v, d.tau_w, d.w_gain,
+            d.scan_latency, d.max_acc_v, d.max_acc_w,
         )  # fmt: skip
 
     def _on_cmd(self, msg) -> None:
@@ -180,8 +251,8 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
                 self.contact_pub.publish(point_stamped(float(p[0]), float(p[1]), "world", t))
                 rospy.logwarn("barn_sim: collision at (%.2f, %.2f) in the world frame, t = %.2f s", p[0], p[1], t)
             if scan_due(t):
-                scan = sim.scan()
-                self.scan_pub.publish(scan_to_msg(scan, cfg.laser_frame, t))
+                scan = sim.scan()  # stamped when it was swept: scan_latency ago under such dynamics
+                self.scan_pub.publish(scan_to_msg(scan, cfg.laser_frame, t0 + scan.stamp))
             cmd = self.cmd
             if cfg.cmd_timeout > 0 and sim.time - self.cmd_time > cfg.cmd_timeout:
                 cmd = STOP

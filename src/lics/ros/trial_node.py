@@ -5,7 +5,9 @@ Waits for the stack (odometry, and the ``move_base`` action server when ``use_ac
 :mod:`lics.barn` on the robot's world-frame pose: the clock starts after 0.1 m of motion, success within 1 m of
 the goal, a ``/collision`` message ends the trial, timeout after ``timeout`` s of ROS (simulated) time. It prints
 the harness's result line, appends it to ``out_file``, publishes it on ``~result`` (latched), optionally draws
-the trajectory PNG, and exits.
+the trajectory PNG, and exits. The closing log line names the robot's dynamics the simulator ran under (from its
+latched ``/barn_sim/dynamics``), and so does the recorded metadata (``extra["dynamics"]``); the result line
+itself is the harness's, unchanged.
 
 The judging logic is :class:`TrialJudge` (no rospy), tested with pytest.
 """
@@ -184,12 +186,29 @@ class BarnTrialNode:  # pragma: no cover - exercised by the rostests
         self.have_pose = threading.Event()
         self.contact: Optional[np.ndarray] = None
         self.plan = None
+        self.dynamics: Optional[dict] = None  # the simulator's dynamics (Dynamics.to_dict()), once received
         self.result_pub = rospy.Publisher("~result", String, queue_size=1, latch=True)
         topic = config.ground_truth_topic or config.odom_topic
         rospy.Subscriber(topic, Odometry, self._on_pose, queue_size=10)
         rospy.Subscriber(config.collision_topic, Bool, self._on_collision, queue_size=10)
         rospy.Subscriber("/barn_sim/collision_point", PointStamped, self._on_contact, queue_size=1)
         rospy.Subscriber(config.plan_topic, PathMsg, self._on_plan, queue_size=1)
+        rospy.Subscriber("/barn_sim/dynamics", String, self._on_dynamics, queue_size=1)
+
+    def _on_dynamics(self, msg) -> None:
+        import json
+
+        try:
+            d = json.loads(msg.data)
+        except ValueError:
+            d = None
+        if isinstance(d, dict) and d.get("name"):
+            self.dynamics = d
+
+    @property
+    def dynamics_name(self) -> str:
+        """The simulator's dynamics label (``gazebo``, ``gazebo+latency=0.1``), or ``unknown`` (not heard)."""
+        return str(self.dynamics["name"]) if self.dynamics else "unknown"
 
     def _on_pose(self, msg) -> None:
         from lics.ros.convert import odometry_to_pose
@@ -295,7 +314,8 @@ class BarnTrialNode:  # pragma: no cover - exercised by the rostests
             world_index=self.world.index, noise_sigma=cfg.noise_sigma, max_v=cfg.max_v, max_w=cfg.max_w,
             lookahead=cfg.lookahead, planner=cfg.planner, seed=cfg.seed, success=bool(result.success),
             collided=bool(result.collided), timeout=bool(result.timeout), time=float(result.time),
-            nav_metric=float(result.nav_metric), steps=int(result.steps), extra={"recorded_by": "barn_trial (ROS)"},
+            nav_metric=float(result.nav_metric), steps=int(result.steps),
+            extra={"recorded_by": "barn_trial (ROS)", "dynamics": self.dynamics or {"name": "unknown"}},
         )  # fmt: skip
         pub = self.rospy.Publisher("/lics/metadata", String, queue_size=1, latch=True)
         deadline = time.monotonic() + 2.0
@@ -324,8 +344,8 @@ def main(argv: Optional[list] = None) -> int:  # pragma: no cover - the nodes/ba
         rospy.logfatal("barn_trial: %s", exc)
         return 1
     line = result.out_line()
-    rospy.loginfo("barn_trial: %s (%s, T = %.2f s, T* = %.2f s)", line, result.outcome, result.time,
-                  result.optimal_time)
+    rospy.loginfo("barn_trial: %s (%s, T = %.2f s, T* = %.2f s, dynamics %s)", line, result.outcome, result.time,
+                  result.optimal_time, node.dynamics_name)
     sys.stdout.write("BARN result: %s\n" % line)
     sys.stdout.flush()
     time.sleep(0.2)  # let the latched result reach its subscribers (wall time: the clock may have stopped)
