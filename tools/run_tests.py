@@ -29,7 +29,8 @@ RUNTIME_TESTS = [
     "test/test_runtime.py", "test/test_shipped_model.py", "test/test_ros_nodes.py", "test/test_geometry.py",
     "test/test_safety.py", "test/test_sim.py", "test/test_barn.py", "test/test_world.py", "test/test_astar.py",
     "test/test_fsmt.py", "test/test_dwa.py", "test/test_teleop.py", "test/test_local_goal_kernel.py",
-    "test/test_blind_memory_cells.py", "test/test_scan_input_kernel.py",
+    "test/test_blind_memory_cells.py", "test/test_scan_input_kernel.py", "test/test_motion.py",
+    "test/test_dynamics.py",
 ]
 ROS_RUNTIME_TESTS = ["test/test_ros_convert.py"]
 ROS_PURE_PYTHON = [

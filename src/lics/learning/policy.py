@@ -84,7 +84,7 @@ class LicsPolicy:
     def __init__(self, checkpoint: Any, runner: Any, max_v: float, max_w: float,
                  lookahead: Optional[float] = None, action_mode: str = "clip", escape: bool = True,
                  recovery: bool = True, background_replan: bool = False, guided_recovery: bool = True,
-                 chain: Optional[str] = None) -> None:
+                 chain: Optional[str] = None, motion: bool = True, dynamics: Any = None) -> None:
         if action_mode not in ACTION_MODES:
             raise LicsPolicyError("action_mode=%r must be one of %s" % (action_mode, ", ".join(ACTION_MODES)))
         self.checkpoint = checkpoint
@@ -107,9 +107,10 @@ class LicsPolicy:
             self.chain = get_chain(str(chain))
             self.chain_name = str(chain)
         else:  # the flags: the shipped chain or one of its ablations
-            self.chain = Chain(bool(escape), bool(recovery), bool(guided_recovery), None, "from flags")
-            self.chain_name = "shipped" if (escape and recovery and guided_recovery) else "custom"
-        self.layers = build_layers(self.chain, background_replan=bool(background_replan))
+            self.chain = Chain(bool(escape), bool(recovery), bool(guided_recovery), None, "from flags",
+                               motion=bool(motion))
+            self.chain_name = "shipped" if (escape and recovery and guided_recovery and motion) else "custom"
+        self.layers = build_layers(self.chain, background_replan=bool(background_replan), dynamics=dynamics)
         self.guide_plan: Optional[np.ndarray] = None
         from lics.runtime.warm import warm_kernels
 
@@ -151,7 +152,8 @@ class LicsPolicy:
             for layer in self.layers:  # before the network: the plan the local goal comes from
                 plan = layer.plan(obs, plan, ctx)
             self.guide_plan = ctx.guide_plan
-            x = model_input(scan.ranges, scan.spec.range_min, scan.spec.range_max, plan, obs.pose, self.spec)
+            pose = obs.pose if ctx.pose is None else ctx.pose
+            x = model_input(scan.ranges, scan.spec.range_min, scan.spec.range_max, plan, pose, self.spec)
         except (FeatureError, ValueError, TypeError, AttributeError) as exc:
             self._warn("input", "LiCS: cannot build the model input (%s); stopping", exc)
             return STOP
@@ -243,7 +245,8 @@ def _load_cached(path: str, backend: str, expect_arch: Optional[str]) -> Tuple[A
 def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: str = "auto",
               lookahead: Optional[float] = None, action_mode: str = "clip", arch: Optional[str] = None,
               escape: Any = True, recovery: Any = True, background_replan: Any = False,
-              guided_recovery: Any = True, chain: Optional[str] = None, **options: Any) -> LicsPolicy:
+              guided_recovery: Any = True, chain: Optional[str] = None, motion: Any = True,
+              dynamics: Optional[str] = None, **options: Any) -> LicsPolicy:
     """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
 
     Args:
@@ -261,8 +264,12 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         background_replan: escape searches in a worker thread (see :class:`LicsPolicy`).
         guided_recovery: recoveries follow the escape memory's way out (see :class:`LicsPolicy`); ``false``: the
             unguided rotation only.
-        chain: a named composition of the run-time layers instead of the three flags (``shipped``, ``paper``,
-            ``paper_safety``, ``norecovery``, ``reactive``, ``unguided``; :data:`lics.runtime.chains.CHAINS`).
+        chain: a named composition of the run-time layers instead of the four flags (``shipped``, ``nomotion``,
+            ``paper``, ``paper_safety``, ``norecovery``, ``reactive``, ``unguided``;
+            :data:`lics.runtime.chains.CHAINS`).
+        motion: the motion layer (:mod:`lics.runtime.motion`: the local goal from the pose predicted through the
+            latency, and the braking governor); ``false`` turns it off.
+        dynamics: the robot the motion layer assumes, a :mod:`lics.sim.dynamics` profile (default ``gazebo``).
 
     Raises:
         ArtifactError: the model is missing, stale, corrupt, tampered, of another architecture or not finite (a
@@ -273,7 +280,7 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         raise LicsPolicyError("unknown options for the lics policy: %s" % ", ".join(sorted(options)))
     ckpt, runner = _load_cached(resolve_model_path(str(model)), backend, arch)
     flags = {"escape": escape, "recovery": recovery, "background_replan": background_replan,
-             "guided_recovery": guided_recovery}
+             "guided_recovery": guided_recovery, "motion": motion}
     for name, value in flags.items():
         if isinstance(value, str):
             if value.lower() not in ("true", "false", "1", "0", "on", "off"):
@@ -283,9 +290,18 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         from lics.runtime.chains import get_chain
 
         get_chain(str(chain))  # an unknown name fails here, before the model is loaded
-        if not (flags["escape"] is True and flags["recovery"] is True and flags["guided_recovery"] is True):
-            raise LicsPolicyError("chain=%r sets the layers; leave escape, recovery and guided_recovery out" % chain)
+        if not all(flags[k] is True for k in ("escape", "recovery", "guided_recovery", "motion")):
+            raise LicsPolicyError("chain=%r sets the layers; leave escape, recovery, guided_recovery and motion out"
+                                  % chain)
+    if dynamics is not None:
+        from lics.sim.dynamics import DynamicsError, resolve_dynamics
+
+        try:
+            resolve_dynamics(str(dynamics))
+        except DynamicsError as exc:
+            raise LicsPolicyError("dynamics=%r: %s" % (dynamics, exc)) from None
     return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode,
                       escape=bool(flags["escape"]), recovery=bool(flags["recovery"]),
                       background_replan=bool(flags["background_replan"]),
-                      guided_recovery=bool(flags["guided_recovery"]), chain=chain or None)
+                      guided_recovery=bool(flags["guided_recovery"]), chain=chain or None,
+                      motion=bool(flags["motion"]), dynamics=dynamics)

@@ -43,6 +43,8 @@ class Chain:
         guided_recovery: recoveries drive toward the escape memory's way out.
         safety: a safety check run inside the chain (None: none; the shipped steering check runs downstream).
         description: one line for tables and ``--help``.
+        motion: the motion layer (:mod:`lics.runtime.motion`): the local goal from the pose predicted through the
+            latency, and the braking governor (after the recovery).
     """
 
     escape: bool
@@ -50,13 +52,17 @@ class Chain:
     guided_recovery: bool
     safety: Optional[SafetyConfig]
     description: str
+    motion: bool = False
 
 
 CHAINS: Dict[str, Chain] = {
     "paper": Chain(False, False, False, None, "the network alone (the paper's Table I configuration)"),
     "paper_safety": Chain(False, False, False, PAPER_SAFETY,
                           "the network + the paper's safety check (slow down, rotate, back up or stop; no steering)"),
-    "shipped": Chain(True, True, True, None, "the network + guide, stall recovery and blind-side memory (lics)"),
+    "shipped": Chain(True, True, True, None, "the network + guide, stall recovery, blind-side memory, motion "
+                     "prediction and braking governor (lics)", motion=True),
+    "nomotion": Chain(True, True, True, None, "shipped without the motion layer (the shipped chain up to 0.x of "
+                      "2026-12-21: guide, stall recovery and blind-side memory)"),
     "norecovery": Chain(True, False, False, None, "shipped without the stall recovery"),
     "reactive": Chain(False, False, False, None, "shipped without guide and recovery (= paper)"),
     "unguided": Chain(True, True, False, None, "shipped with the unguided (rotate / back up) recovery"),
@@ -79,13 +85,15 @@ def get_chain(name: str) -> Chain:
         raise ChainError("unknown chain %r; known: %s" % (name, ", ".join(chain_names()))) from None
 
 
-def build_layers(chain: Union[str, Chain], background_replan: bool = False) -> List[Any]:
+def build_layers(chain: Union[str, Chain], background_replan: bool = False, dynamics: Any = None) -> List[Any]:
     """The layers of ``chain`` (a name or a :class:`Chain`), in the order they run.
 
     Args:
         chain: what to build.
         background_replan: the guide searches in a worker thread (``lics_node``: the control step never waits
             for an A* search); off in simulation, where it must be deterministic.
+        dynamics: the motion layer's model of the robot (a :mod:`lics.sim.dynamics` profile name or
+            :class:`~lics.sim.dynamics.Dynamics`; default ``gazebo``).
     """
     from lics.runtime.layers import CheckLayer, GuideLayer, RecoveryLayer
 
@@ -102,6 +110,10 @@ def build_layers(chain: Union[str, Chain], background_replan: bool = False) -> L
         from lics.runtime.recovery import StallConfig, StallRecovery
 
         layers.append(RecoveryLayer(StallRecovery(StallConfig(guided=bool(c.guided_recovery))), guide))
+    if c.motion:
+        from lics.runtime.motion import MotionLayer, MotionModel
+
+        layers.append(MotionLayer(MotionModel(dynamics)))
     if c.safety is not None:
         layers.append(CheckLayer(c.safety))
     return layers
@@ -111,7 +123,7 @@ def make_chain(name: str, max_v: float, max_w: float, **options: Any) -> Any:
     """The LiCS policy of chain ``name`` for a trial's limits (see :data:`CHAINS`); ``options`` go to
     :func:`lics.learning.policy.make_lics` (``model``, ``backend``, ``lookahead``, ...)."""
     get_chain(name)
-    clash = sorted(set(options) & {"escape", "recovery", "guided_recovery", "chain"})
+    clash = sorted(set(options) & {"escape", "recovery", "guided_recovery", "chain", "motion"})
     if clash:
         raise ChainError("chain %r fixes %s; pick another chain instead of overriding them" % (name, ", ".join(clash)))
     from lics.learning.policy import make_lics

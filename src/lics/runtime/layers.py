@@ -30,13 +30,16 @@ class StepContext:
     Attributes:
         guide_ran: the guide integrated this step's scan and plan (a way out can be asked for).
         guide_plan: the guide's path while it guides, ``(n, 2)`` odom, else None.
+        pose: the pose the network's local goal is taken from when a layer predicted one (the motion layer),
+            else None (the measured pose).
     """
 
-    __slots__ = ("guide_plan", "guide_ran")
+    __slots__ = ("guide_plan", "guide_ran", "pose")
 
     def __init__(self) -> None:
         self.guide_ran = False
         self.guide_plan: Optional[np.ndarray] = None
+        self.pose: Optional[Any] = None
 
 
 class GuideLayer:

@@ -1,0 +1,288 @@
+"""The run time's model of the robot's motion: where the robot will be when a command acts, and how fast it may
+go to stop in what it sees.
+
+A command computed from a scan acts on the robot ``scan age + latency`` later (:mod:`lics.sim.dynamics`), and
+the robot then follows it through a lag under its acceleration limit. Two things follow for the run time:
+
+- **prediction** (:meth:`MotionModel.predict`): the robot's pose and velocity when this step's command takes
+  effect, from the measured velocity over the scan's age and the commands already sent (kept with their
+  stamps) through the actuation latency, with the same lag and acceleration limits as the simulator's
+  dynamics. The local goal is taken from the predicted pose, and the scan is seen from there.
+- **a braking governor** (:meth:`MotionModel.governed`): a command is kept only when the robot, driving it
+  for one control period and then told to stop, comes to rest without touching anything it sees -- the
+  whole braking trajectory is rolled out through the latency, the lags (on v *and* w: a lagging robot keeps
+  turning while it brakes) and the acceleration limits, and the footprint is checked against the scan at
+  every 20 ms of it (:func:`braking_hits`, one numba kernel). A command that fails is slowed along its own arc
+  (v and w scaled together, as the safety check scales) to the largest of a few candidate speeds whose brake
+  is free; when none is, the robot is told to stop. This keeps the robot out of the states from which its
+  lag makes a collision inevitable, which an ideal-unicycle check (the safety check's time to collision along
+  the commanded arc) cannot see.
+
+:class:`MotionLayer` runs both in a chain (:mod:`lics.runtime.layers`): its ``plan`` hook predicts and hands the
+predicted pose to the network's input, its ``command`` hook governs the command (after the recovery, before any
+safety check of the chain; the safety nodelet still runs downstream). Its model is a
+:class:`lics.sim.dynamics.Dynamics` profile (``gazebo`` by default: the robot the package is tuned for); on the
+robot, ``Observation.extras["actuation_latency"]`` (lics_node's ``~actuation_latency``) replaces the profile's
+latency, and the scan's age is measured from its stamp.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, Deque, Optional, Tuple
+
+import numpy as np
+
+from lics.types import Action, Observation, Pose2D
+
+__all__ = ["SCALES", "MotionLayer", "MotionModel", "braking_hits"]
+
+
+class MotionModel:
+    """The robot's dynamics as the run time assumes them, the commands sent, and what follows from both.
+
+    Args:
+        dynamics: a :class:`lics.sim.dynamics.Dynamics` or a profile name (default ``gazebo``).
+        control_period: s between two commands (20 Hz).
+        margin: added to every side of the footprint in the braking rollout, on top of the safety check's, m.
+        max_range: scan points farther than this are ignored by the governor, m.
+    """
+
+    def __init__(self, dynamics: Any = None, control_period: float = 0.05, margin: float = 0.0,
+                 max_range: float = 4.0) -> None:
+        from lics.safety import SafetyConfig
+        from lics.sim.dynamics import resolve_dynamics
+
+        self.dynamics = resolve_dynamics(dynamics)
+        self.control_period = float(control_period)
+        self.margin = float(margin)
+        self.max_range = float(max_range)
+        self.footprint = SafetyConfig().check()
+        self.acc_v = min(20.0, self.dynamics.max_acc_v)
+        self.acc_w = min(25.0, self.dynamics.max_acc_w)
+        self.sent: Deque[Tuple[float, float, float]] = deque(maxlen=64)
+        self.limited = 0
+        fp = self.footprint
+        d = self.dynamics
+        self._par = np.array([0.0, 0.0, 0.0, 0.0, 0.0, self.control_period, d.tau_v, d.tau_w, self.acc_v,
+                              self.acc_w, fp.half_length + self.margin, fp.half_width + self.margin, 0.02, 3.0])
+
+    def reset(self) -> None:
+        self.sent.clear()
+        self.limited = 0
+
+    def record(self, stamp: float, cmd: Action) -> None:
+        """Remembers the command sent at ``stamp``."""
+        if self.sent and stamp < self.sent[-1][0]:  # time went backwards (a reset): forget the old ones
+            self.sent.clear()
+        self.sent.append((float(stamp), float(cmd.v), float(cmd.w)))
+
+    def _command_at(self, t: float) -> Optional[Tuple[float, float]]:
+        """The command that acts at ``t`` (the last one sent at or before ``t - latency``), if any."""
+        out = None
+        lat = self.dynamics.latency
+        for ts, v, w in self.sent:
+            if ts + lat <= t + 1e-9:
+                out = (v, w)
+            else:
+                break
+        return out
+
+    def predict(self, obs: Observation, latency: Optional[float] = None) -> Tuple[Pose2D, Pose2D, float, float]:
+        """Where the robot will be, and how fast, when this step's command takes effect.
+
+        Args:
+            obs: the step's observation (``stamp``: now; ``scan.stamp``: the scan's time; ``velocity``: measured).
+            latency: actuation latency, s (default: the model's).
+
+        Returns:
+            ``(from_scan, from_now, v, w)``: the predicted pose in the frame of the robot when the scan was taken
+            (the measured velocity over the scan's age, then the motion through the latency) and in the frame of
+            the robot now (the latency part alone), and the predicted velocities.
+        """
+        dyn = self.dynamics
+        lat = dyn.latency if latency is None else max(0.0, float(latency))
+        now = float(obs.stamp)
+        age = now - float(obs.scan.stamp)
+        age = age if (math.isfinite(age) and 0.0 <= age <= 0.5) else 0.0
+        v = float(obs.velocity.v) if obs.velocity is not None else 0.0
+        w = float(obs.velocity.w) if obs.velocity is not None else 0.0
+        ax, ay, ath = _arc(0.0, 0.0, 0.0, v, w, age) if age > 0.0 else (0.0, 0.0, 0.0)
+        x = y = th = 0.0
+        if lat > 0.0:
+            n = max(1, int(math.ceil(lat / 0.01)))
+            h = lat / n
+            fv, fw = v, w  # the lag's state: what the robot does now
+            kv = 1.0 if dyn.tau_v <= 0 else -math.expm1(-h / dyn.tau_v)
+            kw = 1.0 if dyn.tau_w <= 0 else -math.expm1(-h / dyn.tau_w)
+            dv, dw = self.acc_v * h, self.acc_w * h
+            t = now
+            for _ in range(n):
+                c = self._command_at(t)
+                if c is not None:
+                    fv += (c[0] - fv) * kv
+                    fw += (c[1] * dyn.w_gain - fw) * kw
+                v += min(max(fv - v, -dv), dv)
+                w += min(max(fw - w, -dw), dw)
+                x, y, th = _arc(x, y, th, v, w, h)
+                t += h
+        from_now = Pose2D(x, y, th)
+        from_scan = Pose2D(ax, ay, ath).compose(from_now)
+        return from_scan, from_now, v, w
+
+    def governed(self, points: np.ndarray, cmd: Action, start: Pose2D, v: float, w: float) -> Tuple[float, int]:
+        """The largest scale ``k`` of :data:`SCALES` for which ``k * cmd`` leaves a free brake, and the number of
+        rollouts it took (``k = 0``: stop; also when no candidate is free).
+
+        Args:
+            points: ``(n, 2)`` obstacle points in the frame of ``start``'s parent (the scan's), m.
+            cmd: the command, ``v > 0``.
+            start: the predicted pose when the command takes effect, in that frame.
+            v, w: the predicted velocities then.
+        """
+        d = self.dynamics
+        par = self._par
+        par[0], par[1] = float(start.x), float(start.y)
+        par[2], par[3], par[4] = float(start.yaw), float(v), float(w)
+        n = 0
+        for k in SCALES:
+            n += 1
+            if k == 0.0:
+                return 0.0, n
+            if not braking_hits(points, par, k * float(cmd.v), k * float(cmd.w) * d.w_gain):
+                return k, n
+        return 0.0, n
+
+
+# candidate scales of a command whose brake is not free, largest first
+SCALES = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1, 0.0)
+
+
+def _kernel(fn):
+    try:
+        from numba import njit
+    except ImportError:  # pragma: no cover - the run time installs numba; plain Python is the same, slower
+        return fn
+    return njit(cache=True, nogil=True)(fn)
+
+
+@_kernel
+def braking_hits(points, par, cv, cw):  # pragma: no cover - compiled
+    """Whether the footprint touches a point while the robot drives ``(cv, cw)`` for ``par[5]`` s, then brakes.
+
+    ``par``: ``x, y, yaw, v, w`` (the start, in the points' frame), ``hold`` (s), ``tau_v``, ``tau_w``,
+    ``acc_v``, ``acc_w``, ``half_length``, ``half_width``, ``dt``, ``t_max``. Points inside the footprint at the
+    start are ignored (a robot that already touches may back off). The lagged command starts at ``v, w``.
+    """
+    x, y, th, v, w = par[0], par[1], par[2], par[3], par[4]
+    hold, tau_v, tau_w, acc_v, acc_w = par[5], par[6], par[7], par[8], par[9]
+    hl, hw, dt, t_max = par[10], par[11], par[12], par[13]
+    n = points.shape[0]
+    live = np.ones(n, dtype=np.bool_)
+    c = np.cos(th)
+    s = np.sin(th)
+    for i in range(n):
+        dx = points[i, 0] - x
+        dy = points[i, 1] - y
+        if abs(c * dx + s * dy) <= hl and abs(-s * dx + c * dy) <= hw:
+            live[i] = False
+    kv = 1.0 if tau_v <= 0.0 else -np.expm1(-dt / tau_v)
+    kw = 1.0 if tau_w <= 0.0 else -np.expm1(-dt / tau_w)
+    fv = v
+    fw = w
+    t = 0.0
+    reach = np.sqrt(hl * hl + hw * hw)
+    while t < t_max:
+        if t < hold:
+            tv = cv
+            tw = cw
+        else:
+            tv = 0.0
+            tw = 0.0
+            if abs(v) < 1e-3 and abs(w) < 1e-3 and abs(fv) < 1e-3 and abs(fw) < 1e-3:
+                return False
+        fv += (tv - fv) * kv
+        fw += (tw - fw) * kw
+        v += min(max(fv - v, -acc_v * dt), acc_v * dt)
+        w += min(max(fw - w, -acc_w * dt), acc_w * dt)
+        if abs(w) < 1e-9:
+            x += v * dt * np.cos(th)
+            y += v * dt * np.sin(th)
+        else:
+            th1 = th + w * dt
+            r = v / w
+            x += r * (np.sin(th1) - np.sin(th))
+            y -= r * (np.cos(th1) - np.cos(th))
+            th = th1
+        t += dt
+        c = np.cos(th)
+        s = np.sin(th)
+        for i in range(n):
+            if not live[i]:
+                continue
+            dx = points[i, 0] - x
+            dy = points[i, 1] - y
+            if abs(dx) > reach or abs(dy) > reach:
+                continue
+            if abs(c * dx + s * dy) <= hl and abs(-s * dx + c * dy) <= hw:
+                return True
+    return False
+
+
+def _arc(x: float, y: float, th: float, v: float, w: float, h: float) -> Tuple[float, float, float]:
+    if abs(w) < 1e-9:
+        return x + v * h * math.cos(th), y + v * h * math.sin(th), th
+    th1 = th + w * h
+    r = v / w
+    return x + r * (math.sin(th1) - math.sin(th)), y - r * (math.cos(th1) - math.cos(th)), th1
+
+
+class MotionLayer:
+    """Prediction and braking governor as a run-time layer (see the module docstring).
+
+    Args:
+        model: the :class:`MotionModel`.
+        predict_goal: take the local goal from the predicted pose (``False``: from the measured one).
+        govern: slow commands to the braking governor's limit.
+    """
+
+    name = "motion"
+    recovering = False
+
+    def __init__(self, model: Optional[MotionModel] = None, predict_goal: bool = True, govern: bool = True) -> None:
+        self.model = model or MotionModel()
+        self.predict_goal = bool(predict_goal)
+        self.govern = bool(govern)
+        self._pred: Optional[Tuple[Pose2D, float, float]] = None
+
+    def reset(self) -> None:
+        self.model.reset()
+        self._pred = None
+
+    def _latency(self, obs: Observation) -> Optional[float]:
+        lat = obs.extras.get("actuation_latency") if obs.extras else None
+        return float(lat) if isinstance(lat, (int, float)) and math.isfinite(lat) and lat >= 0 else None
+
+    def plan(self, obs: Observation, plan: Any, ctx: Any) -> Any:
+        if not math.isfinite(float(obs.stamp)):
+            self._pred = None
+            return plan
+        self._pred = self.model.predict(obs, self._latency(obs))
+        if self.predict_goal:
+            ctx.pose = obs.pose.compose(self._pred[1])
+        return plan
+
+    def command(self, obs: Observation, action: Action, ctx: Any) -> Action:
+        if self._pred is None:
+            return action
+        out = action
+        if self.govern and action.v > 0.0:
+            start, _, pv, pw = self._pred
+            pts = obs.scan.points_base(self.model.max_range)
+            k, _ = self.model.governed(pts, action, start, pv, pw)
+            if k < 1.0:
+                out = Action(action.v * k, action.w * k)
+                self.model.limited += 1
+        self.model.record(float(obs.stamp), out)
+        return out

@@ -1,0 +1,119 @@
+"""The run time's motion layer: the prediction through the latency and the braking governor."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lics.runtime.motion import MotionLayer, MotionModel
+from lics.sim.dynamics import Dynamics, resolve_dynamics
+from lics.types import Action, Observation, Pose2D, Scan, ScanSpec
+
+SPEC = ScanSpec()
+
+
+def _scan(ranges: np.ndarray, stamp: float) -> Scan:
+    return Scan(ranges=ranges, spec=SPEC, stamp=stamp)
+
+
+def _wall_ahead(d: float) -> np.ndarray:
+    """A wall across the robot's way ``d`` metres ahead of the laser."""
+    ang = SPEC.angles()
+    r = np.full(SPEC.beams, np.inf)
+    c = np.cos(ang)
+    ok = c > 0.2
+    r[ok] = d / c[ok]
+    return r
+
+
+def test_prediction_without_latency_or_age_is_now():
+    model = MotionModel(Dynamics())
+    obs = Observation(scan=_scan(np.full(SPEC.beams, np.inf), 1.0), pose=Pose2D(), velocity=Action(1.0, 0.5),
+                      stamp=1.0)
+    from_scan, from_now, v, w = model.predict(obs)
+    assert (from_scan.x, from_scan.y, from_scan.yaw) == (0.0, 0.0, 0.0)
+    assert (from_now.x, v, w) == (0.0, 1.0, 0.5)
+
+
+def test_prediction_follows_the_commands_sent_through_the_lag():
+    dyn = Dynamics(latency=0.1, tau_v=0.1, max_acc_v=100.0)
+    model = MotionModel(dyn)
+    for k in range(4):  # 1 m/s sent from 0.8 s on; the robot still stands at 1.0 s
+        model.record(0.8 + 0.05 * k, Action(1.0, 0.0))
+    obs = Observation(scan=_scan(np.full(SPEC.beams, np.inf), 0.98), pose=Pose2D(), velocity=Action(0.0, 0.0),
+                      stamp=1.0)
+    from_scan, from_now, v, w = model.predict(obs)
+    # the first command acts from 0.9 s on: within 0.1 s the lag brings the speed to about 1 - e^-1
+    assert 0.55 < v < 0.7 and w == 0.0
+    assert 0.0 < from_now.x < 0.1 * v and from_now.y == 0.0
+    assert from_scan.x == pytest.approx(from_now.x)  # the robot stood during the scan's age
+    # the latency of the robot (lics_node's ~actuation_latency) replaces the profile's
+    _, from_now0, v0, _ = model.predict(obs, latency=0.0)
+    assert from_now0.x == 0.0 and v0 == 0.0
+
+
+def test_braking_rollout_sees_the_lag():
+    from lics.runtime.motion import braking_hits
+
+    wall = np.stack([np.full(41, 0.5), np.linspace(-1.0, 1.0, 41)], axis=1)  # 0.5 m ahead of base_link
+    model = MotionModel(resolve_dynamics("gazebo"))
+    par = model._par.copy()
+    par[3] = 1.5  # driving at 1.5 m/s
+    # one more period at 1.5 m/s, then 1.5^2 / (2 * 4.9) = 0.23 m at the ground's 4.9 m/s^2: more than the
+    # 0.22 m between the footprint (with the safety check's margin) and the wall
+    assert braking_hits(wall, par, 1.5, 0.0)
+    ideal = MotionModel(Dynamics())._par.copy()
+    ideal[3] = 1.5
+    assert not braking_hits(wall, ideal, 1.5, 0.0)  # the ideal robot stops within 0.13 m
+    par[3] = 0.3
+    assert not braking_hits(wall, par, 0.3, 0.0)
+    # an arc that clears the wall (a hard left turn at walking speed) is free
+    par[3], par[4] = 0.3, 1.5
+    assert not braking_hits(wall[wall[:, 1] < -0.5], par, 0.3, 1.5)
+    assert not braking_hits(np.zeros((0, 2)), par, 2.0, 0.0)
+
+
+def test_governor_slows_toward_a_wall_and_passes_a_free_way():
+    layer = MotionLayer(MotionModel(resolve_dynamics("gazebo")))
+    layer.reset()
+    near = Observation(scan=_scan(_wall_ahead(0.5), 0.98), pose=Pose2D(), velocity=Action(1.5, 0.0), stamp=1.0)
+    layer.plan(near, None, _Ctx())
+    out = layer.command(near, Action(2.0, 0.4), _Ctx())
+    assert 0.0 <= out.v < 1.5 and layer.model.limited == 1
+    assert out.w == pytest.approx(out.v * 0.4 / 2.0)  # the same arc, slower
+    far = Observation(scan=_scan(np.full(SPEC.beams, np.inf), 2.0), pose=Pose2D(), velocity=Action(1.5, 0.0),
+                      stamp=2.0)
+    layer.plan(far, None, _Ctx())
+    assert layer.command(far, Action(2.0, 0.4), _Ctx()) == Action(2.0, 0.4)
+    # turning in place and backing up are not governed
+    layer.plan(near, None, _Ctx())
+    assert layer.command(near, Action(0.0, 1.0), _Ctx()) == Action(0.0, 1.0)
+    assert layer.command(near, Action(-0.2, 0.0), _Ctx()) == Action(-0.2, 0.0)
+
+
+def test_predicted_pose_goes_to_the_network_input():
+    layer = MotionLayer(MotionModel(Dynamics(latency=0.1, max_acc_v=100.0)))
+    layer.model.record(0.9, Action(1.0, 0.0))
+    obs = Observation(scan=_scan(np.full(SPEC.beams, np.inf), 1.0), pose=Pose2D(2.0, 3.0, math.pi / 2),
+                      velocity=Action(1.0, 0.0), stamp=1.0)
+    ctx = _Ctx()
+    layer.plan(obs, None, ctx)
+    assert ctx.pose.x == pytest.approx(2.0, abs=1e-9)
+    assert ctx.pose.y == pytest.approx(3.1, abs=1e-6)  # 0.1 s at 1 m/s along +y
+
+
+def test_shipped_policy_runs_the_motion_layer():
+    from lics.learning.policy import make_lics
+
+    shipped = make_lics(2.0, 3.14)
+    assert [layer.name for layer in shipped.layers] == ["guide", "recovery", "motion"]
+    assert [layer.name for layer in make_lics(2.0, 3.14, chain="nomotion").layers] == ["guide", "recovery"]
+    assert [layer.name for layer in make_lics(2.0, 3.14, motion="false").layers] == ["guide", "recovery"]
+    stress = make_lics(2.0, 3.14, dynamics="stress")
+    assert stress.layers[-1].model.dynamics.name == "stress"
+
+
+class _Ctx:
+    pose = None
