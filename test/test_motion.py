@@ -115,5 +115,80 @@ def test_shipped_policy_runs_the_motion_layer():
     assert stress.layers[-1].model.dynamics.name == "stress"
 
 
+def test_pace_slows_by_the_clearance_ahead():
+    layer = MotionLayer(MotionModel(Dynamics()), govern=False, pace=2.0, pace_floor=0.3, pace_cone=40.0)
+    near = Observation(scan=_scan(_wall_ahead(1.0), 1.0), pose=Pose2D(), velocity=Action(1.0, 0.0), stamp=1.0)
+    pts = near.scan.points_base(4.0)
+    d = layer.clearance(pts)
+    ahead = pts[np.degrees(np.abs(np.arctan2(pts[:, 1], pts[:, 0]))) <= 40.0]
+    assert d == pytest.approx(float(np.hypot(ahead[:, 0], ahead[:, 1]).min()))  # the nearest within the cone
+    layer.plan(near, None, _Ctx())
+    out = layer.command(near, Action(2.0, 0.4), _Ctx())
+    assert out.v == pytest.approx(2.0 * d / 2.0) and out.w == 0.4  # pace_turn=keep: the turn rate stays
+    assert layer.paced == 1
+    scale = MotionLayer(MotionModel(Dynamics()), govern=False, pace=2.0, pace_turn="scale")
+    scale.plan(near, None, _Ctx())
+    out = scale.command(near, Action(2.0, 0.4), _Ctx())
+    assert out.w == pytest.approx(0.4 * out.v / 2.0)  # pace_turn=scale: the arc stays
+    tight = Observation(scan=_scan(_wall_ahead(0.3), 1.0), pose=Pose2D(), velocity=Action(0.5, 0.0), stamp=1.0)
+    layer.plan(tight, None, _Ctx())
+    assert layer.command(tight, Action(2.0, 0.0), _Ctx()).v == pytest.approx(0.3 * 2.0)  # the floor
+    free = Observation(scan=_scan(np.full(SPEC.beams, np.inf), 1.0), pose=Pose2D(), velocity=Action(1.0, 0.0),
+                       stamp=1.0)
+    layer.plan(free, None, _Ctx())
+    assert layer.command(free, Action(2.0, 0.4), _Ctx()) == Action(2.0, 0.4)
+    with pytest.raises(ValueError, match="pace_turn"):
+        MotionLayer(pace_turn="sideways")
+
+
+def _braking_reference(points, par, cv, cw):
+    """The braking rollout step by step in plain Python: every point against every pose, in time order."""
+    x, y, th, v, w = par[:5]
+    hold, tau_v, tau_w, acc_v, acc_w, hl, hw, dt, t_max = par[5:]
+    c, s = math.cos(th), math.sin(th)
+    live = [not (abs(c * (px - x) + s * (py - y)) <= hl and abs(-s * (px - x) + c * (py - y)) <= hw)
+            for px, py in points]
+    kv = 1.0 if tau_v <= 0 else -math.expm1(-dt / tau_v)
+    kw = 1.0 if tau_w <= 0 else -math.expm1(-dt / tau_w)
+    fv, fw, t = v, w, 0.0
+    while t < t_max:
+        tv, tw = (cv, cw) if t < hold else (0.0, 0.0)
+        if t >= hold and abs(v) < 1e-3 and abs(w) < 1e-3 and abs(fv) < 1e-3 and abs(fw) < 1e-3:
+            return False
+        fv += (tv - fv) * kv
+        fw += (tw - fw) * kw
+        v += min(max(fv - v, -acc_v * dt), acc_v * dt)
+        w += min(max(fw - w, -acc_w * dt), acc_w * dt)
+        if abs(w) < 1e-9:
+            x, y = x + v * dt * math.cos(th), y + v * dt * math.sin(th)
+        else:
+            th1 = th + w * dt
+            x, y, th = x + v / w * (math.sin(th1) - math.sin(th)), y - v / w * (math.cos(th1) - math.cos(th)), th1
+        t += dt
+        c, s = math.cos(th), math.sin(th)
+        for (px, py), ok in zip(points, live):
+            if ok and abs(c * (px - x) + s * (py - y)) <= hl and abs(-s * (px - x) + c * (py - y)) <= hw:
+                return True
+    return False
+
+
+def test_braking_kernel_agrees_with_the_step_by_step_rollout():
+    from lics.runtime.motion import braking_hits
+
+    rng = np.random.default_rng(3)
+    par0 = MotionModel(resolve_dynamics("stress"))._par.copy()
+    hits = 0
+    for _ in range(300):
+        pts = rng.uniform(-1.5, 2.5, size=(int(rng.integers(0, 40)), 2))
+        par = par0.copy()
+        par[2], par[3], par[4] = rng.uniform(-0.5, 0.5), rng.uniform(0.0, 2.0), rng.uniform(-2.0, 2.0)
+        cv, cw = rng.uniform(0.0, 2.0), rng.uniform(-3.0, 3.0)
+        got = bool(braking_hits(pts, par, cv, cw))
+        assert got == _braking_reference(pts, list(par), cv, cw)
+        hits += got
+    assert 30 < hits < 270  # both outcomes are exercised
+
+
 class _Ctx:
     pose = None
+    max_v = 2.0

@@ -303,8 +303,10 @@ def test_lics_perf_measures_the_shipped_run_time():
     assert r["lics_runtime_backend"] == "onnx+numba"
     for k in ("lics_features_infer_us_p50", "lics_features_infer_us_p99", "lics_act_us_p50", "lics_act_us_p99",
               "lics_features_infer_cpu_us_p50", "lics_act_cpu_us_p50", "lics_network_us_p50_split",
-              "lics_network_us_p50_complete"):
+              "lics_network_us_p50_complete", "lics_act_us_p50_nomotion"):
         assert isinstance(r[k], float) and 0 < r[k] < 1e6, (k, r[k])
+    # the motion layer's cost, paired with a shadow chain without it on the same observations
+    assert 0.5 < r["lics_motion_cost_ratio"] < 5.0 and 0.5 < r["lics_motion_cost_ratio_of_p50s"] < 5.0, r
     assert r["lics_features_infer_us_p50"] <= r["lics_features_infer_us_p99"]
     assert r["lics_act_steps"] > 50
     for k in ("lics_features_infer_us_p50_fast_host", "lics_act_us_p50_fast_host"):  # the same costs, fast host

@@ -6,6 +6,11 @@
 - ``lics_act_us_p50`` / ``_p99``: the whole ``LicsPolicy.act()`` as shipped (input, network, escape memory, stall
   recovery and its blind-side memory), µs, timed inside closed-loop trials of the shipped model on generated
   BARN-method worlds (A* plan, 1.4 m/s), where the robot moves and the memories grow as on a robot.
+- ``lics_act_us_p50_nomotion`` / ``lics_motion_cost_ratio``: the same ``act()`` of the chain without the motion
+  layer (:mod:`lics.runtime.motion`: prediction through the latency, speed by clearance, braking governor), a
+  shadow policy fed the very observations of the shipped one inside the same trials, the two timed one after the
+  other at every step in alternating order; the ratio is the median over the steps of (with / without), so a
+  host that drifts between steps moves both alike. Target: ≤ 1.1.
 - ``lics_network_us_p50_split`` / ``_complete``: the network alone (one runner call) on the same inputs, in the
   split form (:mod:`lics.inference.decoder`, what the shipped artifact runs) and as the complete graph.
 - ``..._cpu_us_p50``: the same in CPU time of the calling thread (``time.thread_time``), which a busy machine
@@ -110,10 +115,16 @@ def fast_host_p50(us: Sequence[float], blocks: Sequence[int], probe_ms: Sequence
 
 
 class _Timed:
-    """A policy wrapper that times every ``act()`` and keeps the observations."""
+    """A policy wrapper that times every ``act()`` and keeps the observations.
 
-    def __init__(self, policy: Any, probe: HostProbe) -> None:
+    With a ``shadow`` policy, every observation is also given to it and its ``act()`` timed right before or right
+    after (alternating) the policy's own; its commands are dropped.
+    """
+
+    def __init__(self, policy: Any, probe: HostProbe, shadow: Any = None) -> None:
         self.policy = policy
+        self.shadow = shadow
+        self.shadow_us: List[float] = []
         self.name = policy.name
         self.probe = probe
         self.us: List[float] = []
@@ -123,11 +134,23 @@ class _Timed:
 
     def reset(self) -> None:
         self.policy.reset()
+        if self.shadow is not None:
+            self.shadow.reset()
+
+    def _shadow(self, obs: Any) -> None:
+        t = time.perf_counter()
+        self.shadow.act(obs)
+        self.shadow_us.append((time.perf_counter() - t) * 1e6)
 
     def act(self, obs: Any) -> Any:
+        first = self.shadow is not None and len(self.us) % 2 == 0
+        if first:
+            self._shadow(obs)
         c, t = time.thread_time(), time.perf_counter()
         a = self.policy.act(obs)
         self.us.append((time.perf_counter() - t) * 1e6)
+        if self.shadow is not None and not first:
+            self._shadow(obs)
         self.cpu_us.append((time.thread_time() - c) * 1e6)
         self.obs.append(obs)
         self.blocks.append(self.probe.block(len(self.us)))
@@ -151,16 +174,21 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
     act_us: List[float] = []
     act_cpu: List[float] = []
     act_blocks: List[int] = []
+    paired_with: List[float] = []
+    paired_without: List[float] = []
     observations: List[Any] = []
     policy = None
     probe = HostProbe()
     for seed in seeds:
-        policy = _Timed(make_policy("lics", max_v=1.4, max_w=3.14, model=model), probe)
+        policy = _Timed(make_policy("lics", max_v=1.4, max_w=3.14, model=model), probe,
+                        shadow=make_policy("lics", max_v=1.4, max_w=3.14, model=model, chain="nomotion"))
         run_trial(generate_world(seed), policy, make_planner("astar"), TrialConfig(max_v=1.4, seed=seed))
         probe.close(policy.blocks)
         act_us += policy.us[5:]  # the first steps pay one-off allocations
         act_cpu += policy.cpu_us[5:]
         act_blocks += policy.blocks[5:]
+        paired_with += policy.us[5:]
+        paired_without += policy.shadow_us[5:]
         observations += policy.obs
     inner = policy.policy
     runner, spec = inner.runner, inner.spec
@@ -199,6 +227,7 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
     fast_f = fast_host_p50(feat_us, feat_blocks, probe.ms)
     fast_a = fast_host_p50(act_us, act_blocks, probe.ms)
     pr = np.asarray(probe.ms)
+    pw, po = np.asarray(paired_with), np.asarray(paired_without)
     return {
         "lics_features_infer_us_p50": round(float(np.median(f)), 1),
         "lics_features_infer_us_p99": round(float(np.percentile(f, 99)), 1),
@@ -207,6 +236,9 @@ def measure(quick: bool = False, model: str = "models/lics.pt") -> Dict[str, Any
         "lics_features_infer_cpu_us_p50": round(float(np.median(feat_cpu)), 1),
         "lics_act_cpu_us_p50": round(float(np.median(act_cpu)), 1),
         "lics_act_steps": int(a.size),
+        "lics_act_us_p50_nomotion": round(float(np.median(po)), 1),
+        "lics_motion_cost_ratio": round(float(np.median(pw / po)), 3),
+        "lics_motion_cost_ratio_of_p50s": round(float(np.median(pw) / np.median(po)), 3),
         "lics_features_infer_us_p50_fast_host": None if fast_f is None else round(fast_f, 1),
         "lics_act_us_p50_fast_host": None if fast_a is None else round(fast_a, 1),
         "host_probe_ms_p25": round(float(np.percentile(pr, 25)), 3),

@@ -84,7 +84,8 @@ class LicsPolicy:
     def __init__(self, checkpoint: Any, runner: Any, max_v: float, max_w: float,
                  lookahead: Optional[float] = None, action_mode: str = "clip", escape: bool = True,
                  recovery: bool = True, background_replan: bool = False, guided_recovery: bool = True,
-                 chain: Optional[str] = None, motion: bool = True, dynamics: Any = None) -> None:
+                 chain: Optional[str] = None, motion: bool = True, dynamics: Any = None,
+                 motion_options: Optional[dict] = None) -> None:
         if action_mode not in ACTION_MODES:
             raise LicsPolicyError("action_mode=%r must be one of %s" % (action_mode, ", ".join(ACTION_MODES)))
         self.checkpoint = checkpoint
@@ -110,7 +111,8 @@ class LicsPolicy:
             self.chain = Chain(bool(escape), bool(recovery), bool(guided_recovery), None, "from flags",
                                motion=bool(motion))
             self.chain_name = "shipped" if (escape and recovery and guided_recovery and motion) else "custom"
-        self.layers = build_layers(self.chain, background_replan=bool(background_replan), dynamics=dynamics)
+        self.layers = build_layers(self.chain, background_replan=bool(background_replan), dynamics=dynamics,
+                                   motion_options=motion_options)
         self.guide_plan: Optional[np.ndarray] = None
         from lics.runtime.warm import warm_kernels
 
@@ -144,7 +146,7 @@ class LicsPolicy:
             log.warning(msg + " (further occurrences counted in LicsPolicy.errors)", *args)
 
     def act(self, obs: Observation) -> Action:
-        ctx = StepContext()
+        ctx = StepContext(self.max_v)
         self.guide_plan = None
         try:
             scan = obs.scan
@@ -246,7 +248,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
               lookahead: Optional[float] = None, action_mode: str = "clip", arch: Optional[str] = None,
               escape: Any = True, recovery: Any = True, background_replan: Any = False,
               guided_recovery: Any = True, chain: Optional[str] = None, motion: Any = True,
-              dynamics: Optional[str] = None, **options: Any) -> LicsPolicy:
+              dynamics: Optional[str] = None, pace: Any = None, pace_floor: Any = None, pace_cone: Any = None,
+              pace_turn: Any = None, govern: Any = None, **options: Any) -> LicsPolicy:
     """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
 
     Args:
@@ -270,6 +273,10 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         motion: the motion layer (:mod:`lics.runtime.motion`: the local goal from the pose predicted through the
             latency, and the braking governor); ``false`` turns it off.
         dynamics: the robot the motion layer assumes, a :mod:`lics.sim.dynamics` profile (default ``gazebo``).
+        pace, pace_floor, pace_cone, pace_turn, govern: the motion layer's speed by clearance and braking
+            governor (:class:`lics.runtime.motion.MotionLayer`: ``pace`` m, 0 turns it off; ``pace_floor`` a
+            fraction of ``max_v``; ``pace_cone`` degrees; ``pace_turn`` ``keep`` or ``scale``; ``govern`` true or
+            false); unset: the layer's defaults.
 
     Raises:
         ArtifactError: the model is missing, stale, corrupt, tampered, of another architecture or not finite (a
@@ -300,8 +307,36 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
             resolve_dynamics(str(dynamics))
         except DynamicsError as exc:
             raise LicsPolicyError("dynamics=%r: %s" % (dynamics, exc)) from None
+    motion_options = _motion_options(pace=pace, pace_floor=pace_floor, pace_cone=pace_cone, pace_turn=pace_turn,
+                                     govern=govern)
     return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode,
                       escape=bool(flags["escape"]), recovery=bool(flags["recovery"]),
                       background_replan=bool(flags["background_replan"]),
                       guided_recovery=bool(flags["guided_recovery"]), chain=chain or None,
-                      motion=bool(flags["motion"]), dynamics=dynamics)
+                      motion=bool(flags["motion"]), dynamics=dynamics, motion_options=motion_options)
+
+
+def _motion_options(**given: Any) -> dict:
+    """The motion layer's options that were given, checked and converted (strings from ``--policy-opt``)."""
+    out = {}
+    for key, value in given.items():
+        if value is None:
+            continue
+        if key == "pace_turn":
+            if str(value) not in ("keep", "scale"):
+                raise LicsPolicyError("pace_turn=%r: use keep or scale" % (value,))
+            out[key] = str(value)
+        elif key == "govern":
+            text = str(value).lower()
+            if text not in ("true", "false", "1", "0", "on", "off"):
+                raise LicsPolicyError("govern=%r: use true or false" % (value,))
+            out[key] = text in ("true", "1", "on")
+        else:
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                number = float("nan")
+            if not (math.isfinite(number) and number >= 0):
+                raise LicsPolicyError("%s=%r must be a number >= 0" % (key, value))
+            out[key] = number
+    return out

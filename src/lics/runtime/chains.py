@@ -85,7 +85,8 @@ def get_chain(name: str) -> Chain:
         raise ChainError("unknown chain %r; known: %s" % (name, ", ".join(chain_names()))) from None
 
 
-def build_layers(chain: Union[str, Chain], background_replan: bool = False, dynamics: Any = None) -> List[Any]:
+def build_layers(chain: Union[str, Chain], background_replan: bool = False, dynamics: Any = None,
+                 motion_options: Optional[Dict[str, Any]] = None) -> List[Any]:
     """The layers of ``chain`` (a name or a :class:`Chain`), in the order they run.
 
     Args:
@@ -94,6 +95,7 @@ def build_layers(chain: Union[str, Chain], background_replan: bool = False, dyna
             for an A* search); off in simulation, where it must be deterministic.
         dynamics: the motion layer's model of the robot (a :mod:`lics.sim.dynamics` profile name or
             :class:`~lics.sim.dynamics.Dynamics`; default ``gazebo``).
+        motion_options: keyword arguments of :class:`lics.runtime.motion.MotionLayer` (pace, governor).
     """
     from lics.runtime.layers import CheckLayer, GuideLayer, RecoveryLayer
 
@@ -113,7 +115,7 @@ def build_layers(chain: Union[str, Chain], background_replan: bool = False, dyna
     if c.motion:
         from lics.runtime.motion import MotionLayer, MotionModel
 
-        layers.append(MotionLayer(MotionModel(dynamics)))
+        layers.append(MotionLayer(MotionModel(dynamics), **(motion_options or {})))
     if c.safety is not None:
         layers.append(CheckLayer(c.safety))
     return layers

@@ -32,11 +32,13 @@ class StepContext:
         guide_plan: the guide's path while it guides, ``(n, 2)`` odom, else None.
         pose: the pose the network's local goal is taken from when a layer predicted one (the motion layer),
             else None (the measured pose).
+        max_v: the trial's speed limit, m/s.
     """
 
-    __slots__ = ("guide_plan", "guide_ran", "pose")
+    __slots__ = ("guide_plan", "guide_ran", "max_v", "pose")
 
-    def __init__(self) -> None:
+    def __init__(self, max_v: float = 0.0) -> None:
+        self.max_v = float(max_v)
         self.guide_ran = False
         self.guide_plan: Optional[np.ndarray] = None
         self.pose: Optional[Any] = None

@@ -36,7 +36,7 @@ import numpy as np
 
 from lics.types import Action, Observation, Pose2D
 
-__all__ = ["SCALES", "MotionLayer", "MotionModel", "braking_hits"]
+__all__ = ["SCALES", "MotionLayer", "MotionModel", "braking_hits", "cone_clearance"]
 
 
 class MotionModel:
@@ -80,14 +80,12 @@ class MotionModel:
 
     def _command_at(self, t: float) -> Optional[Tuple[float, float]]:
         """The command that acts at ``t`` (the last one sent at or before ``t - latency``), if any."""
-        out = None
         lat = self.dynamics.latency
-        for ts, v, w in self.sent:
+        for i in range(len(self.sent) - 1, -1, -1):  # the stamps ascend: the newest that acts is found first
+            ts, v, w = self.sent[i]
             if ts + lat <= t + 1e-9:
-                out = (v, w)
-            else:
-                break
-        return out
+                return v, w
+        return None
 
     def predict(self, obs: Observation, latency: Optional[float] = None) -> Tuple[Pose2D, Pose2D, float, float]:
         """Where the robot will be, and how fast, when this step's command takes effect.
@@ -174,26 +172,34 @@ def braking_hits(points, par, cv, cw):  # pragma: no cover - compiled
     ``par``: ``x, y, yaw, v, w`` (the start, in the points' frame), ``hold`` (s), ``tau_v``, ``tau_w``,
     ``acc_v``, ``acc_w``, ``half_length``, ``half_width``, ``dt``, ``t_max``. Points inside the footprint at the
     start are ignored (a robot that already touches may back off). The lagged command starts at ``v, w``.
+
+    The braking trajectory is rolled out first (at most ``t_max / dt`` poses); only the points inside its
+    bounding box, grown by the footprint's reach, are then checked against its poses.
     """
     x, y, th, v, w = par[0], par[1], par[2], par[3], par[4]
     hold, tau_v, tau_w, acc_v, acc_w = par[5], par[6], par[7], par[8], par[9]
     hl, hw, dt, t_max = par[10], par[11], par[12], par[13]
-    n = points.shape[0]
-    live = np.ones(n, dtype=np.bool_)
-    c = np.cos(th)
-    s = np.sin(th)
-    for i in range(n):
-        dx = points[i, 0] - x
-        dy = points[i, 1] - y
-        if abs(c * dx + s * dy) <= hl and abs(-s * dx + c * dy) <= hw:
-            live[i] = False
+    c0 = np.cos(th)
+    s0 = np.sin(th)
+    x0 = x
+    y0 = y
+    m = int(t_max / dt) + 2
+    px = np.empty(m)
+    py = np.empty(m)
+    pc = np.empty(m)
+    ps = np.empty(m)
     kv = 1.0 if tau_v <= 0.0 else -np.expm1(-dt / tau_v)
     kw = 1.0 if tau_w <= 0.0 else -np.expm1(-dt / tau_w)
     fv = v
     fw = w
     t = 0.0
+    k = 0
     reach = np.sqrt(hl * hl + hw * hw)
-    while t < t_max:
+    lox = x
+    hix = x
+    loy = y
+    hiy = y
+    while t < t_max and k < m:
         if t < hold:
             tv = cv
             tw = cw
@@ -201,7 +207,7 @@ def braking_hits(points, par, cv, cw):  # pragma: no cover - compiled
             tv = 0.0
             tw = 0.0
             if abs(v) < 1e-3 and abs(w) < 1e-3 and abs(fv) < 1e-3 and abs(fw) < 1e-3:
-                return False
+                break
         fv += (tv - fv) * kv
         fw += (tw - fw) * kw
         v += min(max(fv - v, -acc_v * dt), acc_v * dt)
@@ -216,18 +222,49 @@ def braking_hits(points, par, cv, cw):  # pragma: no cover - compiled
             y -= r * (np.cos(th1) - np.cos(th))
             th = th1
         t += dt
-        c = np.cos(th)
-        s = np.sin(th)
-        for i in range(n):
-            if not live[i]:
-                continue
-            dx = points[i, 0] - x
-            dy = points[i, 1] - y
+        px[k] = x
+        py[k] = y
+        pc[k] = np.cos(th)
+        ps[k] = np.sin(th)
+        lox = min(lox, x)
+        hix = max(hix, x)
+        loy = min(loy, y)
+        hiy = max(hiy, y)
+        k += 1
+    lox -= reach
+    hix += reach
+    loy -= reach
+    hiy += reach
+    for i in range(points.shape[0]):
+        qx = points[i, 0]
+        qy = points[i, 1]
+        if qx < lox or qx > hix or qy < loy or qy > hiy:
+            continue
+        dx = qx - x0
+        dy = qy - y0
+        if abs(c0 * dx + s0 * dy) <= hl and abs(-s0 * dx + c0 * dy) <= hw:
+            continue  # inside the footprint at the start
+        for j in range(k):
+            dx = qx - px[j]
+            dy = qy - py[j]
             if abs(dx) > reach or abs(dy) > reach:
                 continue
-            if abs(c * dx + s * dy) <= hl and abs(-s * dx + c * dy) <= hw:
+            if abs(pc[j] * dx + ps[j] * dy) <= hl and abs(-ps[j] * dx + pc[j] * dy) <= hw:
                 return True
     return False
+
+
+@_kernel
+def cone_clearance(points, cos_cone):  # pragma: no cover - compiled
+    """The distance of the nearest point ``(n, 2)`` within the cone ``x >= cos_cone * |p|`` (inf: none)."""
+    best = np.inf
+    for i in range(points.shape[0]):
+        qx = points[i, 0]
+        qy = points[i, 1]
+        d = np.sqrt(qx * qx + qy * qy)
+        if qx >= cos_cone * d and d < best:
+            best = d
+    return best
 
 
 def _arc(x: float, y: float, th: float, v: float, w: float, h: float) -> Tuple[float, float, float]:
@@ -239,25 +276,42 @@ def _arc(x: float, y: float, th: float, v: float, w: float, h: float) -> Tuple[f
 
 
 class MotionLayer:
-    """Prediction and braking governor as a run-time layer (see the module docstring).
+    """Prediction, speed by clearance and braking governor as a run-time layer (see the module docstring).
 
     Args:
         model: the :class:`MotionModel`.
         predict_goal: take the local goal from the predicted pose (``False``: from the measured one).
         govern: slow commands to the braking governor's limit.
+        pace: the speed by clearance: ``v <= max_v * clip(d / pace, pace_floor, 1)`` with ``d`` the nearest
+            return within ``pace_cone`` degrees of straight ahead, m (0: off). A robot that responds late needs
+            room in proportion to its speed; the BARN score is full at 1 m/s on average, so slowing where it is
+            tight costs little.
+        pace_floor: the least fraction of ``max_v`` the pace leaves.
+        pace_cone: half-angle of the cone the clearance is taken in, degrees.
+        pace_turn: ``keep``: the turn rate is kept when the pace slows ``v`` (the arc tightens, as the
+            released submission does); ``scale``: it is scaled with ``v`` (the arc is kept).
     """
 
     name = "motion"
     recovering = False
 
-    def __init__(self, model: Optional[MotionModel] = None, predict_goal: bool = True, govern: bool = True) -> None:
+    def __init__(self, model: Optional[MotionModel] = None, predict_goal: bool = True, govern: bool = True,
+                 pace: float = 0.0, pace_floor: float = 0.3, pace_cone: float = 40.0, pace_turn: str = "keep") -> None:
         self.model = model or MotionModel()
         self.predict_goal = bool(predict_goal)
         self.govern = bool(govern)
+        self.pace = max(0.0, float(pace))
+        self.pace_floor = min(1.0, max(0.0, float(pace_floor)))
+        self.pace_cos = math.cos(math.radians(min(180.0, max(0.0, float(pace_cone)))))
+        if pace_turn not in ("keep", "scale"):
+            raise ValueError("pace_turn=%r: use keep or scale" % (pace_turn,))
+        self.pace_turn = pace_turn
+        self.paced = 0
         self._pred: Optional[Tuple[Pose2D, float, float]] = None
 
     def reset(self) -> None:
         self.model.reset()
+        self.paced = 0
         self._pred = None
 
     def _latency(self, obs: Observation) -> Optional[float]:
@@ -273,16 +327,29 @@ class MotionLayer:
             ctx.pose = obs.pose.compose(self._pred[1])
         return plan
 
+    def clearance(self, pts: np.ndarray) -> float:
+        """The nearest point within the pace cone, m (inf: none)."""
+        if pts.shape[0] == 0:
+            return math.inf
+        return float(cone_clearance(pts, self.pace_cos))
+
     def command(self, obs: Observation, action: Action, ctx: Any) -> Action:
         if self._pred is None:
             return action
         out = action
-        if self.govern and action.v > 0.0:
-            start, _, pv, pw = self._pred
+        if action.v > 0.0 and (self.govern or self.pace > 0.0):
             pts = obs.scan.points_base(self.model.max_range)
-            k, _ = self.model.governed(pts, action, start, pv, pw)
-            if k < 1.0:
-                out = Action(action.v * k, action.w * k)
-                self.model.limited += 1
+            if self.pace > 0.0 and ctx.max_v > 0.0:
+                cap = ctx.max_v * min(1.0, max(self.pace_floor, self.clearance(pts) / self.pace))
+                if out.v > cap:
+                    k = cap / out.v
+                    out = Action(cap, out.w * k if self.pace_turn == "scale" else out.w)
+                    self.paced += 1
+            if self.govern:
+                start, _, pv, pw = self._pred
+                k, _ = self.model.governed(pts, out, start, pv, pw)
+                if k < 1.0:
+                    out = Action(out.v * k, out.w * k)
+                    self.model.limited += 1
         self.model.record(float(obs.stamp), out)
         return out
