@@ -287,3 +287,18 @@ def test_reference_table_straight_table_paper_rows_and_the_human_slot(tmp_path):
     recs2, _ = load_results([_write(tmp_path / "h", trials + [_t("lics_human", 1.4, 0, 0, "S", 10, 0.4)])])
     rep2 = build_report(recs2, ReportConfig(policies=("lics", "lics_human")), [])
     assert rep2["human"]["present"] and "LiCS-man:" not in render_markdown(rep2)
+
+
+def test_every_table_names_the_robot_dynamics_and_mixed_dynamics_are_refused(tmp_path):
+    gz = {"name": "gazebo", "latency": 0.03, "tau_v": 0.1, "tau_w": 0.1, "w_gain": 1.0, "scan_latency": 0.02}
+    lagged = [dict(t, dynamics=gz) for t in TRIALS]
+    recs, src = load_results([_write(tmp_path / "g", lagged)])
+    assert {r.dynamics for r in recs} == {"gazebo"}
+    md = render_markdown(build_report(recs, sources=src))
+    headings = [line for line in md.splitlines() if line.startswith("#### ")]
+    assert headings and all("robot dynamics `gazebo` (latency 0.03, tau_v 0.1" in h for h in headings), headings
+    # results written before the simulator had dynamics ran on the ideal robot
+    old, _ = load_results([_write(tmp_path / "i", TRIALS)])
+    assert {r.dynamics for r in old} == {"ideal"}
+    with pytest.raises(ReportError, match="mix robot dynamics .*gazebo, ideal.*--dynamics"):
+        build_report(recs + old)

@@ -77,6 +77,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--experts", default="fsmt,dwa", help="labels that rank the hardest worlds (Table III) (default fsmt,dwa)"
     )
+    parser.add_argument("--dynamics", help="report only the trials run under this robot dynamics (a report is of "
+                        "one; results that mix several need it)")
     parser.add_argument("--astar-speed", type=float, default=1.4, help="max speed of Tables II/III (default 1.4)")
     parser.add_argument("--hard", type=int, default=16, help="number of hardest worlds in Table III (default 16)")
     parser.add_argument(
@@ -123,6 +125,12 @@ def run(args: argparse.Namespace) -> int:
         grid_worlds = _ints(args.grid_worlds, "--grid-worlds") if args.grid_worlds else None
         check_output_dir(args.out, "--out")
         records, sources = load_results(args.results, parse_labels(args.label))
+        if args.dynamics:
+            kept = [r for r in records if r.dynamics == args.dynamics]
+            if not kept:
+                raise ReportError("--dynamics %s: no trial ran under it (the results hold %s)"
+                                  % (args.dynamics, ", ".join(sorted({r.dynamics for r in records}))))
+            records = kept
         grid = None
         if not args.no_grid:
             grid = {

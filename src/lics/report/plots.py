@@ -144,7 +144,11 @@ def rerun_trial(record: TrialRecord, worlds: Optional[str] = None, world_loader:
             from lics.safety import SafetyCheck
 
             safety = SafetyCheck()
+        from lics.sim.dynamics import resolve_dynamics
+        from lics.sim.simulator import SimConfig
+
         cfg = TrialConfig(
+            sim=SimConfig(dynamics=resolve_dynamics(record.dynamics_spec or record.dynamics)),
             max_v=record.max_v,
             max_w=record.max_w,
             seed=max(0, record.seed),

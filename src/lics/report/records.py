@@ -59,6 +59,8 @@ class TrialRecord:
             else None.
         steps: control steps of the trial (0 when not recorded).
         collision_point: ``(2,)`` world-frame contact point, or None.
+        dynamics: the name of the robot dynamics the trial ran under (:mod:`lics.sim.dynamics`; ``ideal`` for
+            results written before the simulator had dynamics); ``dynamics_spec`` its values as recorded.
     """
 
     label: str
@@ -86,6 +88,8 @@ class TrialRecord:
     trajectory: Optional[np.ndarray] = None
     steps: int = 0
     collision_point: Optional[np.ndarray] = None
+    dynamics: str = "ideal"
+    dynamics_spec: Optional[Dict[str, Any]] = None
 
     @property
     def outcome(self) -> str:
@@ -120,6 +124,7 @@ _ALIASES: Dict[str, Tuple[str, ...]] = {
     "planner": ("planner", "global_planner", "plan"),
     "max_v": ("max_v", "speed", "max_speed", "max_vel"),
     "max_w": ("max_w",),
+    "dynamics": ("dynamics",),
     "world_idx": ("world_idx", "world", "world_index", "index"),
     "trial": ("trial", "trial_idx", "repeat", "rep"),
     "seed": ("seed", "trial_seed"),
@@ -250,7 +255,16 @@ def record_from_dict(d: Dict[str, Any], defaults: Optional[Dict[str, Any]] = Non
         trajectory=trajectory,
         steps=int(_get(d, "steps", {}) or 0),
         collision_point=None if d.get("collision_point") is None else np.asarray(d["collision_point"], dtype=float),
+        dynamics=_dynamics_name(_get(d, "dynamics", defaults)),
+        dynamics_spec=_get(d, "dynamics", defaults) if isinstance(_get(d, "dynamics", defaults), dict) else None,
     )
+
+
+def _dynamics_name(d: Any) -> str:
+    """The robot dynamics a trial ran under (results written before the simulator had dynamics: ``ideal``)."""
+    if isinstance(d, dict):
+        return str(d.get("name") or "custom")
+    return str(d) if d else "ideal"
 
 
 def _trial_list(doc: Any) -> Tuple[List[Dict[str, Any]], Dict[str, Any]]:

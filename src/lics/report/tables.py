@@ -171,6 +171,10 @@ def build_report(
     cfg = (config or ReportConfig()).check()
     if not records:
         raise ReportError("no trials to report")
+    dynamics = sorted({r.dynamics for r in records})
+    if len(dynamics) > 1:
+        raise ReportError("the results mix robot dynamics (%s): report one at a time (lics report --dynamics NAME)"
+                          % ", ".join(dynamics))
     groups = _group(records)
     aggregates = {v.key(): dict(_metrics(rs), **v.__dict__) for v, rs in sorted(groups.items())}
     all_labels = sorted({v.label for v in groups})
@@ -290,6 +294,8 @@ def build_report(
             "safety_main": cfg.safety_main,
         },
         "sources": list(sources or []),
+        "dynamics": dynamics[0],
+        "dynamics_spec": next((r.dynamics_spec for r in records if r.dynamics_spec), None),
         "labels": all_labels,
         "n_trials": len(records),
         "aggregates": aggregates,
@@ -501,5 +507,12 @@ def render_markdown(
         out += ["Cells: success % / avg time (s) / avg score.", ""]
     if commands:
         out += ["Produced by:", "", "```bash"] + list(commands) + ["```", ""]
+    dyn = report.get("dynamics")
+    if dyn:  # every table says which robot it was run on
+        spec = report.get("dynamics_spec") or {}
+        values = ", ".join("%s %g" % (k, spec[k]) for k in ("latency", "tau_v", "tau_w", "w_gain", "scan_latency")
+                           if isinstance(spec.get(k), (int, float)))
+        label = " — robot dynamics `%s`%s" % (dyn, " (%s)" % values if values else "")
+        out = [line + label if line.startswith("#### ") else line for line in out]
     return "\n".join(out).rstrip() + "\n"
 
