@@ -15,7 +15,9 @@ reference path) and are written byte-compatible with the original generator's SD
 read them alike.
 
 Modules: :mod:`lics.world.model` (the :class:`World` value, grid <-> cylinders), :mod:`lics.world.barn_files`
-(reading and writing BARN files), :mod:`lics.world.generate` (the BARN generator), :mod:`lics.world.splits`.
+(reading and writing BARN files), :mod:`lics.world.generate` (the BARN generator), :mod:`lics.world.splits`,
+:mod:`lics.world.moving` (obstacles on key-framed paths, Gazebo's ``PoseAnimation``) and
+:mod:`lics.world.dynabarn` (the harness's DynaBARN worlds 300-359: a folder with a ``keyframes.json``).
 Everything is re-exported here: ``from lics.world import load_world`` etc.
 """
 
@@ -30,6 +32,16 @@ from lics.world.barn_files import (
     parse_sdf_cylinders,
     world_to_sdf,
     write_world,
+)
+from lics.world.dynabarn import (
+    DYNABARN_INDICES,
+    DynaBarnGeneratorConfig,
+    DynaBarnWorld,
+    generate_dynabarn_world,
+    generate_dynabarn_worlds,
+    is_dynabarn_folder,
+    load_dynabarn_world,
+    write_dynabarn_folder,
 )
 from lics.world.generate import (
     GeneratorConfig,
@@ -54,33 +66,44 @@ from lics.world.model import (
     optimal_path_length,
     wall_cylinders,
 )
+from lics.world.moving import MovingObstacle, pack_moving
 from lics.world.splits import iter_worlds, split_indices
 
 __all__ = [
     "BARN_GOAL_WORLD",
     "BARN_START_WORLD",
     "CELL",
+    "DYNABARN_INDICES",
     "FIELD_X0",
     "FIELD_Y0",
     "SUCCESS_SPEED",
     "GRID",
     "RADIUS",
+    "DynaBarnGeneratorConfig",
+    "DynaBarnWorld",
     "GeneratorConfig",
+    "MovingObstacle",
     "World",
     "WorldError",
     "cell_centres",
     "field_cells_with_cylinders",
     "find_world_indices",
+    "generate_dynabarn_world",
+    "generate_dynabarn_worlds",
     "generate_world",
     "generate_worlds",
     "grid_from_cylinders",
+    "is_dynabarn_folder",
     "iter_worlds",
+    "load_dynabarn_world",
     "load_path",
     "load_world",
     "optimal_path_length",
+    "pack_moving",
     "parse_sdf_cylinders",
     "split_indices",
     "wall_cylinders",
     "world_to_sdf",
+    "write_dynabarn_folder",
     "write_world",
 ]

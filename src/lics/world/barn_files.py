@@ -5,6 +5,9 @@ Two folder layouts are read (and :func:`write_world` writes the first):
 - ``DIR/world_files/world_N.world[.gz]`` + ``DIR/path_files/path_N.npy`` (the layout of ``shared/barn``);
 - ``DIR/world_N.world[.gz]`` + ``DIR/path_files/path_N.npy`` (the harness's ``jackal_helper/worlds/BARN``).
 
+A folder with a ``keyframes.json`` is a DynaBARN folder (:mod:`lics.world.dynabarn`): its worlds are found and
+loaded by their harness indices 300 + k; every other folder is read as a static BARN folder.
+
 Written files are byte-compatible with the original BARN generator's SDF, so Gazebo and this package read them
 alike.
 """
@@ -22,6 +25,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
+from lics.world.dynabarn import find_dynabarn_indices, find_keyframes, load_dynabarn_world
 from lics.world.model import (
     CELL,
     FIELD_X0,
@@ -54,10 +58,15 @@ def _world_file(folder: str, index: int) -> Optional[str]:
 
 
 def find_world_indices(folder: PathLike) -> List[int]:
-    """Sorted indices ``N`` of every ``world_N.world[.gz]`` in either layout of ``folder``."""
+    """Sorted indices ``N`` of every ``world_N.world[.gz]`` in either layout of ``folder``.
+
+    In a DynaBARN folder (one with a ``keyframes.json``) the harness indices ``300 + k`` of its ``world_k.world``.
+    """
     folder = os.fspath(folder)
     if not os.path.isdir(folder):
         raise WorldError("world folder %s does not exist" % folder)
+    if find_keyframes(folder) is not None:
+        return find_dynabarn_indices(folder)
     found = set()
     for sub in ("world_files", ""):
         d = os.path.join(folder, sub)
@@ -159,7 +168,9 @@ def load_world(folder: PathLike, index: int, require_path: bool = True) -> World
             reference path (and no optimal time).
 
     Returns:
-        The world with its cylinders, the reconstructed grid and the reference path.
+        The world with its cylinders, the reconstructed grid and the reference path; in a DynaBARN folder (one
+        with a ``keyframes.json``) the :class:`lics.world.dynabarn.DynaBarnWorld` of harness index ``index``
+        (300 + k), walls and moving obstacles (``require_path`` does not apply).
 
     Raises:
         WorldError: the folder or files are missing or malformed, or the index is unknown.
@@ -171,6 +182,9 @@ def load_world(folder: PathLike, index: int, require_path: bool = True) -> World
         index = int(index)
     except (TypeError, ValueError):
         raise WorldError("world index %r is not an integer" % (index,)) from None
+    kpath = find_keyframes(folder)
+    if kpath is not None:
+        return load_dynabarn_world(folder, index, kpath)
     wpath = _world_file(folder, index)
     if wpath is None:
         known = find_world_indices(folder)

@@ -48,6 +48,7 @@ class World:
         path_cells: ``(k, 2)`` int64 reference path ``(row, col)`` cells (``path_N.npy``), or ``None``.
         index: the BARN world index ``N``, or ``None`` for an unnumbered world.
         name: a human-readable name (``world_N`` or ``generated_seedS``).
+        moving: obstacles that move (:class:`lics.world.moving.MovingObstacle`, DynaBARN); empty in BARN.
     """
 
     cylinders: np.ndarray
@@ -57,6 +58,7 @@ class World:
     path_cells: Optional[np.ndarray] = None
     index: Optional[int] = None
     name: str = "world"
+    moving: tuple = ()
 
     def __post_init__(self) -> None:
         cyl = np.ascontiguousarray(np.asarray(self.cylinders, dtype=np.float64).reshape(-1, 2))
@@ -67,6 +69,8 @@ class World:
             raise WorldError("%s: cylinder radius %r must be positive" % (self.name, self.radius))
         object.__setattr__(self, "cylinders", cyl)
         object.__setattr__(self, "walls", walls)
+        if not isinstance(self.moving, tuple):
+            object.__setattr__(self, "moving", tuple(self.moving))
         if self.grid is not None:
             g = np.asarray(self.grid, dtype=np.uint8)
             if g.shape != (GRID, GRID):

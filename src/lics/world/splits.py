@@ -1,4 +1,4 @@
-"""Splits of a world folder (``test50``, ``train``, ``all``, lists and ranges) and iterating over them."""
+"""Splits of a world folder (``test50``, ``train``, ``all``, ``dynabarn``, lists and ranges) and iterating over them."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import re
 from typing import Iterable, List, Optional, Sequence, Union
 
 from lics.world.barn_files import find_world_indices, load_world
+from lics.world.dynabarn import DYNABARN_INDICES
 from lics.world.model import (
     PathLike,
     World,
@@ -26,8 +27,9 @@ def split_indices(split: Union[str, Sequence[int]], folder: Optional[PathLike] =
 
     Args:
         split: ``"test50"`` (0, 6, …, 294: the harness's test set), ``"train"`` (the other 250), ``"all"``
-            (0..299), an explicit list ``"3,5,7"``, a range ``"0-9"`` (inclusive), a mix ``"0-4,10"``, or a
-            sequence of ints.
+            (0..299; in a folder, every world there), ``"dynabarn"`` (300..359: the harness's DynaBARN worlds,
+            read from a DynaBARN folder), an explicit list ``"3,5,7"``, a range ``"0-9"`` (inclusive), a mix
+            ``"0-4,10"``, or a sequence of ints.
         folder: when given, the split is restricted to the worlds present there (``all`` = every world in the
             folder), and an explicitly named index that is missing is an error.
 
@@ -42,6 +44,8 @@ def split_indices(split: Union[str, Sequence[int]], folder: Optional[PathLike] =
             idx = [i for i in range(300) if i % 6 == 0]
         elif s == "train":
             idx = [i for i in range(300) if i % 6 != 0]
+        elif s == "dynabarn":
+            idx = list(DYNABARN_INDICES)
         elif s == "all":
             idx = list(present) if present is not None else list(range(300))
         else:
@@ -78,7 +82,9 @@ def _parse_index_list(s: str) -> List[int]:
         elif re.fullmatch(r"\d+", part):
             out.append(int(part))
         else:
-            raise WorldError("cannot parse split %r: use test50, train, all, a list '3,5,7' or a range '0-9'" % (s,))
+            raise WorldError(
+                "cannot parse split %r: use test50, train, all, dynabarn, a list '3,5,7' or a range '0-9'" % (s,)
+            )
     return out
 
 
