@@ -116,7 +116,8 @@ def test_shipped_policy_runs_the_motion_layer():
 
 
 def test_pace_slows_by_the_clearance_ahead():
-    layer = MotionLayer(MotionModel(Dynamics()), govern=False, pace=2.0, pace_floor=0.3, pace_cone=40.0)
+    layer = MotionLayer(MotionModel(Dynamics()), govern=False, pace=1.0, pace_standoff=0.0, pace_floor=0.3,
+                        pace_cone=40.0, pace_turn="keep")
     near = Observation(scan=_scan(_wall_ahead(1.0), 1.0), pose=Pose2D(), velocity=Action(1.0, 0.0), stamp=1.0)
     pts = near.scan.points_base(4.0)
     d = layer.clearance(pts)
@@ -124,11 +125,12 @@ def test_pace_slows_by_the_clearance_ahead():
     assert d == pytest.approx(float(np.hypot(ahead[:, 0], ahead[:, 1]).min()))  # the nearest within the cone
     layer.plan(near, None, _Ctx())
     out = layer.command(near, Action(2.0, 0.4), _Ctx())
-    assert out.v == pytest.approx(2.0 * d / 2.0) and out.w == 0.4  # pace_turn=keep: the turn rate stays
+    assert out.v == pytest.approx(d / 1.0) and out.w == 0.4  # pace_turn=keep: the turn rate stays
     assert layer.paced == 1
-    scale = MotionLayer(MotionModel(Dynamics()), govern=False, pace=2.0, pace_turn="scale")
+    scale = MotionLayer(MotionModel(Dynamics()), govern=False)  # the defaults: 0.85 s headway, 0.3 m standoff
     scale.plan(near, None, _Ctx())
     out = scale.command(near, Action(2.0, 0.4), _Ctx())
+    assert out.v == pytest.approx((d - 0.3) / 0.85)
     assert out.w == pytest.approx(0.4 * out.v / 2.0)  # pace_turn=scale: the arc stays
     tight = Observation(scan=_scan(_wall_ahead(0.3), 1.0), pose=Pose2D(), velocity=Action(0.5, 0.0), stamp=1.0)
     layer.plan(tight, None, _Ctx())

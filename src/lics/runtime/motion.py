@@ -282,25 +282,34 @@ class MotionLayer:
         model: the :class:`MotionModel`.
         predict_goal: take the local goal from the predicted pose (``False``: from the measured one).
         govern: slow commands to the braking governor's limit.
-        pace: the speed by clearance: ``v <= max_v * clip(d / pace, pace_floor, 1)`` with ``d`` the nearest
-            return within ``pace_cone`` degrees of straight ahead, m (0: off). A robot that responds late needs
-            room in proportion to its speed; the BARN score is full at 1 m/s on average, so slowing where it is
-            tight costs little.
+        pace: the speed by clearance, a time headway in s: ``v <= clip(d / pace, pace_floor * max_v, max_v)``
+            with ``d`` the nearest return within ``pace_cone`` degrees of straight ahead (0: off). A robot that
+            responds late needs room in proportion to its speed; the BARN score is full at 1 m/s on average, so
+            slowing where it is tight costs little, and a low ``max_v`` is not slowed where ``d`` allows it.
+        pace_standoff: m of the clearance the pace keeps out of the headway: ``d`` above is ``d - pace_standoff``.
         pace_floor: the least fraction of ``max_v`` the pace leaves.
         pace_cone: half-angle of the cone the clearance is taken in, degrees.
-        pace_turn: ``keep``: the turn rate is kept when the pace slows ``v`` (the arc tightens, as the
-            released submission does); ``scale``: it is scaled with ``v`` (the arc is kept).
+        pace_turn: ``scale``: the turn rate is scaled with ``v`` (the arc is kept); ``keep``: it is kept when the
+            pace slows ``v`` (the arc tightens, as the released submission does).
+
+    The pace's defaults (0.85 s, 0.3 m, floor 0.3, 40°, scale) were chosen on the validation worlds (every fifth
+    world of the train split, one trial) under ``stress``, ``gazebo`` and the envelope latency 0.1 s with
+    tau 0.25 s: keeping the arc beat keeping the turn rate (100 / 100 % against 92 / 94 % in the envelope at
+    1.6 / 1.8 m/s with a clearance-proportional cap), and a headway with a standoff kept the score at
+    1.2 m/s (0.491 under ``gazebo``; 0.445 with a cap proportional to the clearance) at 98 % in the envelope.
     """
 
     name = "motion"
     recovering = False
 
     def __init__(self, model: Optional[MotionModel] = None, predict_goal: bool = True, govern: bool = True,
-                 pace: float = 0.0, pace_floor: float = 0.3, pace_cone: float = 40.0, pace_turn: str = "keep") -> None:
+                 pace: float = 0.85, pace_standoff: float = 0.3, pace_floor: float = 0.3, pace_cone: float = 40.0,
+                 pace_turn: str = "scale") -> None:
         self.model = model or MotionModel()
         self.predict_goal = bool(predict_goal)
         self.govern = bool(govern)
         self.pace = max(0.0, float(pace))
+        self.pace_standoff = max(0.0, float(pace_standoff))
         self.pace_floor = min(1.0, max(0.0, float(pace_floor)))
         self.pace_cos = math.cos(math.radians(min(180.0, max(0.0, float(pace_cone)))))
         if pace_turn not in ("keep", "scale"):
@@ -340,7 +349,8 @@ class MotionLayer:
         if action.v > 0.0 and (self.govern or self.pace > 0.0):
             pts = obs.scan.points_base(self.model.max_range)
             if self.pace > 0.0 and ctx.max_v > 0.0:
-                cap = ctx.max_v * min(1.0, max(self.pace_floor, self.clearance(pts) / self.pace))
+                d = self.clearance(pts) - self.pace_standoff
+                cap = min(ctx.max_v, max(self.pace_floor * ctx.max_v, d / self.pace))
                 if out.v > cap:
                     k = cap / out.v
                     out = Action(cap, out.w * k if self.pace_turn == "scale" else out.w)
