@@ -102,8 +102,8 @@ class Dynamics:
 DYNAMICS_KEYS = tuple(f.name for f in fields(Dynamics) if f.name != "name")
 
 # gazebo: see models/calibration/dynamics/gazebo_fit.md for the fit and SOURCES for every value.
-_GAZEBO = Dynamics(name="gazebo", latency=0.03, tau_v=0.1, tau_w=0.1, w_gain=1.0, scan_latency=0.02,
-                   max_acc_v=4.9, max_acc_w=25.0)
+_GAZEBO = Dynamics(name="gazebo", latency=0.03, tau_v=0.03, tau_w=0.045, w_gain=1.5, scan_latency=0.02,
+                   max_acc_v=4.9, max_acc_w=11.3)
 
 PROFILES: Dict[str, Dynamics] = {
     "ideal": Dynamics(name="ideal"),
@@ -112,21 +112,25 @@ PROFILES: Dict[str, Dynamics] = {
                       tau_w=2 * _GAZEBO.tau_w, scan_latency=2 * _GAZEBO.scan_latency),
 }
 
-# Where each value of ``gazebo`` comes from (the fit report repeats these with its numbers).
+# Where each value of ``gazebo`` comes from (models/calibration/dynamics/gazebo_fit.md has the numbers).
 SOURCES: Dict[str, str] = {
-    "latency": "fitted to the released weights' Gazebo log (A* 1.5 m/s, per-world success and times); "
-               "see models/calibration/dynamics/gazebo_fit.md for how tightly the log constrains it",
-    "tau_v": "fitted with latency (the same log); the log constrains latency + tau only jointly",
-    "tau_w": "taken equal to tau_v (the log does not separate them; the same velocity loop drives both)",
-    "w_gain": "1.0: the Jackal's diff_drive_controller turns for a track 1.5x the real one "
-              "(jackal_control/config/control.yaml wheel_separation_multiplier) to cancel skid-steer slip; "
-              "the logs carry no turn-rate information",
+    "latency": "0.03 s, not constrained by the Gazebo logs (the released weights' log, A* 1.5 m/s: every value "
+               "of 0 / 0.05 / 0.1 s within 10 % of the best fit, lics calibrate --fit; gazebo_fit.md): the "
+               "node's compute and ROS transport plus, on average, half of the 20 Hz control period between "
+               "a scan's arrival and the command it causes; the wheels obey the next controller update "
+               "(gazebo_ros_control updates diff_drive_controller every 1 ms physics step)",
+    "tau_v": "0.03 s: the MuJoCo rigid-body Jackal (tools/jackal_rigid_body.py; rigid_body.md), steps in v, "
+             "fit rms 0.004 m/s; the logs do not constrain it (0 / 0.1 / 0.2 s within 10 %)",
+    "tau_w": "0.045 s: the rigid body, steps in w at 1-2 m/s, fit rms 0.058 rad/s",
+    "w_gain": "1.5: the rigid body with ODE's box friction law (Gazebo's), steady turn rate / command over "
+              "1-2 m/s and 0.5-2 rad/s (1.43-1.58 by run; Coulomb's law 1.43): the controller turns for a track "
+              "1.5x the real one (control.yaml wheel_separation_multiplier) and a box-law contact hardly slips; "
+              "the logs do not constrain it (1.0 / 1.25 / 1.5 within 10 %)",
     "scan_latency": "0.02 s: the BARN laser runs at 50 Hz (a scan is 0-20 ms old when a 20 Hz control step "
                     "reads it) plus the driver and transport",
-    "max_acc_v": "4.9 m/s^2 = mu g with the Jackal's wheel-ground friction mu = 0.5 (jackal.gazebo): "
-                 "velocity-controlled wheels cannot push the body harder than the contact allows",
-    "max_acc_w": "25 rad/s^2: the controller's limit (control.yaml); the friction bound on the yaw "
-                 "acceleration (mu m g 0.23 m / I_z, about 38 rad/s^2) is above it",
+    "max_acc_v": "4.9 m/s^2 = mu g with the Jackal's wheel-ground friction mu = 0.5 (jackal.gazebo); the rigid "
+                 "body's fit gives the same: the contact, not the controller's 20 m/s^2, bounds it",
+    "max_acc_w": "11.3 rad/s^2: the rigid body's fit at 1-2 m/s (9.4 at rest), below the controller's 25",
 }
 
 
