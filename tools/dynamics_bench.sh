@@ -3,9 +3,9 @@
 # Run from the repository root with the venv on PATH: `bash tools/dynamics_bench.sh` (hours on 2 cores; every
 # bench resumes where it stopped). BARN test50 with each world's reference path (the paper's static plan):
 #   gazebo   (the default robot)  lics (safety on), lics_paper, lics_release, fsmt; 1.2-2.0 m/s; TRIALS trials
-#   stress   (gazebo's latencies and time constants doubled)  lics, lics_release; 1.2-2.0 m/s; TRIALS trials
-#   envelope (gazebo + latency 0.1 s, tau_v = tau_w = 0.25 s)  lics; 1.2-1.8 m/s; TRIALS trials
-#   ideal    (the robot that obeys at once)  lics; 1.2-2.0 m/s; TRIALS trials
+#   stress   (gazebo's latencies and time constants doubled)  lics, lics_release; 1.2-2.0 m/s; STRESS_TRIALS
+#   envelope (gazebo + latency 0.1 s, tau_v = tau_w = 0.25 s)  lics; 1.2-1.8 m/s; STRESS_TRIALS
+#   ideal    (the robot that obeys at once)  lics; 1.2-2.0 m/s; IDEAL_TRIALS
 #   robustness  latency 0 / 0.05 / 0.1 s × tau 0 / 0.1 / 0.2 s on gazebo; the four policies; 1.4 and 2.0 m/s;
 #               GRID_TRIALS trial(s)
 #   generated   GEN_COUNT generated BARN-method worlds (seed 5000; training worlds use seed 100000), gazebo; lics, lics_release, fsmt;
@@ -13,7 +13,8 @@
 # then `lics report` per dynamics into build/bench/dyn/report_NAME (and, with MODEL_CARD set, the card's
 # sections results_gazebo / results_ideal / results_stress / results_envelope), and tools/robustness.py.
 #
-# Environment: BARN_DIR (../shared/barn), OUT (build/bench/dyn), WORKERS (2), TRIALS (3), GRID_TRIALS (1),
+# Environment: BARN_DIR (../shared/barn), OUT (build/bench/dyn), WORKERS (2), TRIALS (3), STRESS_TRIALS (stress
+# and envelope; TRIALS), IDEAL_TRIALS (TRIALS), GRID_TRIALS (1),
 # GEN_COUNT (200), RELEASE (../shared/peer/lics_release_transformer_99.pth), ONLY (space-separated parts of:
 # gazebo stress envelope ideal robustness generated report; default all), MODEL_CARD (unset: leave it alone).
 set -euo pipefail
@@ -22,9 +23,11 @@ OUT=${OUT:-build/bench/dyn}
 WORKERS=${WORKERS:-2}
 TRIALS=${TRIALS:-3}
 GRID_TRIALS=${GRID_TRIALS:-1}
+STRESS_TRIALS=${STRESS_TRIALS:-$TRIALS}
+IDEAL_TRIALS=${IDEAL_TRIALS:-$TRIALS}
 GEN_COUNT=${GEN_COUNT:-200}
 RELEASE=${RELEASE:-../shared/peer/lics_release_transformer_99.pth}
-ONLY=${ONLY:-gazebo stress envelope ideal robustness generated report}
+ONLY=${ONLY:-gazebo stress envelope robustness ideal generated report}
 SPEEDS=1.2,1.4,1.6,1.8,2.0
 REL="--policy-opt lics_release:model=$RELEASE"
 B="lics bench --worlds $BARN_DIR --split test50 --planner reference --workers $WORKERS --no-progress"
@@ -38,14 +41,14 @@ if want gazebo; then
      --out $OUT/gazebo_peers
 fi
 if want stress; then
-  $B --policy lics --safety on --speeds $SPEEDS --trials $TRIALS --dynamics stress --out $OUT/stress_lics
-  $B --policy lics_release $REL --safety off --speeds $SPEEDS --trials $TRIALS --dynamics stress --out $OUT/stress_release
+  $B --policy lics --safety on --speeds $SPEEDS --trials $STRESS_TRIALS --dynamics stress --out $OUT/stress_lics
+  $B --policy lics_release $REL --safety off --speeds $SPEEDS --trials $STRESS_TRIALS --dynamics stress --out $OUT/stress_release
 fi
 if want envelope; then
-  $B --policy lics --safety on --speeds 1.2,1.4,1.6,1.8 --trials $TRIALS $ENVELOPE --out $OUT/envelope_lics
+  $B --policy lics --safety on --speeds 1.2,1.4,1.6,1.8 --trials $STRESS_TRIALS $ENVELOPE --out $OUT/envelope_lics
 fi
 if want ideal; then
-  $B --policy lics --safety on --speeds $SPEEDS --trials $TRIALS --dynamics ideal --out $OUT/ideal_lics
+  $B --policy lics --safety on --speeds $SPEEDS --trials $IDEAL_TRIALS --dynamics ideal --out $OUT/ideal_lics
 fi
 if want robustness; then
   for L in 0 0.05 0.1; do
