@@ -135,6 +135,9 @@ def test_pace_slows_by_the_clearance_ahead():
     tight = Observation(scan=_scan(_wall_ahead(0.3), 1.0), pose=Pose2D(), velocity=Action(0.5, 0.0), stamp=1.0)
     layer.plan(tight, None, _Ctx())
     assert layer.command(tight, Action(2.0, 0.0), _Ctx()).v == pytest.approx(0.3 * 2.0)  # the floor
+    least = MotionLayer(MotionModel(Dynamics()), govern=False, pace_min=1.0)
+    least.plan(tight, None, _Ctx())
+    assert least.command(tight, Action(2.0, 0.0), _Ctx()).v == pytest.approx(1.0)  # pace_min, m/s
     free = Observation(scan=_scan(np.full(SPEC.beams, np.inf), 1.0), pose=Pose2D(), velocity=Action(1.0, 0.0),
                        stamp=1.0)
     layer.plan(free, None, _Ctx())

@@ -249,7 +249,7 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
               escape: Any = True, recovery: Any = True, background_replan: Any = False,
               guided_recovery: Any = True, chain: Optional[str] = None, motion: Any = True,
               dynamics: Optional[str] = None, pace: Any = None, pace_standoff: Any = None, pace_floor: Any = None,
-              pace_cone: Any = None,
+              pace_min: Any = None, pace_cone: Any = None,
               pace_turn: Any = None, govern: Any = None, **options: Any) -> LicsPolicy:
     """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
 
@@ -274,10 +274,11 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         motion: the motion layer (:mod:`lics.runtime.motion`: the local goal from the pose predicted through the
             latency, and the braking governor); ``false`` turns it off.
         dynamics: the robot the motion layer assumes, a :mod:`lics.sim.dynamics` profile (default ``gazebo``).
-        pace, pace_standoff, pace_floor, pace_cone, pace_turn, govern: the motion layer's speed by clearance and
-            braking governor (:class:`lics.runtime.motion.MotionLayer`: ``pace`` s of headway, 0 turns it off;
-            ``pace_standoff`` m; ``pace_floor`` a fraction of ``max_v``; ``pace_cone`` degrees; ``pace_turn``
-            ``scale`` or ``keep``; ``govern`` true or false); unset: the layer's defaults.
+        pace, pace_standoff, pace_floor, pace_min, pace_cone, pace_turn, govern: the motion layer's speed by
+            clearance and braking governor (:class:`lics.runtime.motion.MotionLayer`: ``pace`` s of headway, 0
+            turns it off; ``pace_standoff`` m; ``pace_floor`` a fraction of ``max_v``; ``pace_min`` m/s;
+            ``pace_cone`` degrees; ``pace_turn`` ``scale`` or ``keep``; ``govern`` true or false); unset: the
+            layer's defaults.
 
     Raises:
         ArtifactError: the model is missing, stale, corrupt, tampered, of another architecture or not finite (a
@@ -309,6 +310,7 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         except DynamicsError as exc:
             raise LicsPolicyError("dynamics=%r: %s" % (dynamics, exc)) from None
     motion_options = _motion_options(pace=pace, pace_standoff=pace_standoff, pace_floor=pace_floor,
+                                     pace_min=pace_min,
                                      pace_cone=pace_cone, pace_turn=pace_turn,
                                      govern=govern)
     return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode,

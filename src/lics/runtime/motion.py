@@ -288,6 +288,8 @@ class MotionLayer:
             slowing where it is tight costs little, and a low ``max_v`` is not slowed where ``d`` allows it.
         pace_standoff: m of the clearance the pace keeps out of the headway: ``d`` above is ``d - pace_standoff``.
         pace_floor: the least fraction of ``max_v`` the pace leaves.
+        pace_min: the least speed the pace leaves, m/s (at most ``max_v``): the BARN score is full at 1 m/s on
+            average, so a pace below it costs score at every step it acts.
         pace_cone: half-angle of the cone the clearance is taken in, degrees.
         pace_turn: ``scale``: the turn rate is scaled with ``v`` (the arc is kept); ``keep``: it is kept when the
             pace slows ``v`` (the arc tightens, as the released submission does).
@@ -303,7 +305,8 @@ class MotionLayer:
     recovering = False
 
     def __init__(self, model: Optional[MotionModel] = None, predict_goal: bool = True, govern: bool = True,
-                 pace: float = 0.85, pace_standoff: float = 0.3, pace_floor: float = 0.3, pace_cone: float = 40.0,
+                 pace: float = 0.85, pace_standoff: float = 0.3, pace_floor: float = 0.3, pace_min: float = 0.0,
+                 pace_cone: float = 40.0,
                  pace_turn: str = "scale") -> None:
         self.model = model or MotionModel()
         self.predict_goal = bool(predict_goal)
@@ -311,6 +314,7 @@ class MotionLayer:
         self.pace = max(0.0, float(pace))
         self.pace_standoff = max(0.0, float(pace_standoff))
         self.pace_floor = min(1.0, max(0.0, float(pace_floor)))
+        self.pace_min = max(0.0, float(pace_min))
         self.pace_cos = math.cos(math.radians(min(180.0, max(0.0, float(pace_cone)))))
         if pace_turn not in ("keep", "scale"):
             raise ValueError("pace_turn=%r: use keep or scale" % (pace_turn,))
@@ -350,7 +354,7 @@ class MotionLayer:
             pts = obs.scan.points_base(self.model.max_range)
             if self.pace > 0.0 and ctx.max_v > 0.0:
                 d = self.clearance(pts) - self.pace_standoff
-                cap = min(ctx.max_v, max(self.pace_floor * ctx.max_v, d / self.pace))
+                cap = min(ctx.max_v, max(self.pace_floor * ctx.max_v, self.pace_min, d / self.pace))
                 if out.v > cap:
                     k = cap / out.v
                     out = Action(cap, out.w * k if self.pace_turn == "scale" else out.w)
