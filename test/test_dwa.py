@@ -87,3 +87,81 @@ def test_bad_inputs_stop_or_are_cleaned(caplog):
 def test_make_policy_builds_dwa():
     p = make_policy("dwa", max_v=1.2, max_w=3.14)
     assert p.name == "dwa" and p.config.max_vel_x == 1.2
+
+
+# ---------------------------------------------------------------- the move_base profile (harness peer)
+
+
+def test_default_profile_is_unchanged_and_move_base_profile_has_the_harness_values():
+    assert make_dwa(0.5, 3.14).config == make_dwa(0.5, 3.14, profile="lics").config
+    assert not DwaConfig().harness and DwaConfig().footprint_padding == 0.0
+    cfg = make_dwa(0.5, 3.14, profile="move_base").config
+    assert cfg.harness and cfg.meter_scoring
+    assert (cfg.robot_length, cfg.robot_width, cfg.footprint_padding) == (0.42, 0.33, 0.1)
+    assert (cfg.inflation_radius, cfg.size, cfg.laser_clip, cfg.raytrace_range) == (0.30, 10.0, 2.5, 3.0)
+    assert (cfg.escape_vel, cfg.sim_granularity, cfg.angular_sim_granularity) == (-0.5, 0.02, 0.02)
+    assert make_dwa(0.5, 3.14, profile="move_base", escape_vel=-0.2).config.escape_vel == -0.2
+    with pytest.raises(DwaError):
+        make_dwa(0.5, 3.14, profile="nope")
+    p = make_policy("dwa", max_v=0.5, max_w=3.14, profile="move_base")
+    assert p.config.harness
+
+
+def test_move_base_drives_a_free_plan_and_keeps_clear_of_obstacles():
+    p = make_dwa(0.5, 3.14, profile="move_base")
+    a = p.act(obs(scan_of_circles(EMPTY, 0.075)))
+    assert p.debug["mode"] == "drive" and a.v == pytest.approx(0.5) and a.w == 0.0
+    # An obstacle beside the path: occdist dominates (meter scoring), so the robot turns away or slows down.
+    p.reset()
+    a = p.act(obs(scan_of_circles([[1.0, 0.35]], 0.075), v=0.5))
+    assert p.debug["mode"] == "drive"
+    assert a.w < 0 or a.v < 0.5
+
+
+def test_move_base_remembers_marks_out_of_view_and_clears_them_by_ray_tracing():
+    p = make_dwa(0.5, 3.14, profile="move_base")
+    p.act(obs(scan_of_circles([[1.5, 0.0]], 0.075)))
+    assert p._marks.shape[0] > 0
+    # Turned around (the obstacle is now behind, out of the 270° field of view): the mark stays.
+    behind = Pose2D(0.0, 0.0, math.pi)
+    p.act(obs(scan_of_circles(EMPTY, 0.075), pose=behind))
+    assert p._marks.shape[0] > 0
+    # Facing it again with it gone: beams that return from a wall behind it clear the cells on their way
+    # (a beam without a return clears nothing, as costmap_2d without inf_is_valid).
+    wall = [[2.9, y] for y in np.linspace(-1.0, 1.0, 41)]
+    for _ in range(2):
+        p.act(obs(scan_of_circles(wall, 0.075)))
+    centres = (p._marks + 0.5) * p.config.resolution
+    assert not np.any(np.hypot(centres[:, 0] - 1.5, centres[:, 1]) < 0.2)
+    # Returns beyond obstacle_range (2.5 m) are never marked.
+    p.reset()
+    p.act(obs(scan_of_circles([[4.0, 0.0]], 0.075)))
+    assert p._marks.shape[0] == 0
+
+
+def test_move_base_boxed_in_backs_up_then_aborts_after_the_patience():
+    ang = np.linspace(-math.pi, math.pi, 120, endpoint=False)
+    ring = scan_of_circles(np.stack([0.3 * np.cos(ang), 0.3 * np.sin(ang)], axis=1), 0.075)
+    p = make_dwa(0.5, 3.14, profile="move_base", controller_patience=0.5)
+    a = p.act(obs(ring))
+    # The centre is within the inscribed radius: nothing reaches the goal, not even the back-up (cost −2).
+    assert a == STOP and p.debug["mode"] == "stop"
+    for _ in range(12):
+        p.act(obs(ring))
+    assert p._aborted
+    assert p.act(obs(scan_of_circles(EMPTY, 0.075))) == STOP  # the goal stays aborted
+    p.reset()
+    assert p.act(obs(scan_of_circles(EMPTY, 0.075))).v > 0
+
+
+def test_move_base_escape_backs_up_through_a_blocked_front():
+    # A wall across the front at 0.42 m: every forward rollout and rotation hits it, the centre is free.
+    wall = scan_of_circles([[0.42, y] for y in np.linspace(-1.0, 1.0, 41)] + [[0.0, 0.6], [0.0, -0.6]], 0.075)
+    p = make_dwa(0.5, 3.14, profile="move_base")
+    a = p.act(obs(wall))
+    assert p.debug["mode"] == "escape" and a == Action(-0.5, 0.0) and p._escaping
+    # In escape mode no forward trajectory is tried until the robot has moved 0.1 m (or turned 0.1 rad).
+    p.act(obs(scan_of_circles(EMPTY, 0.075), v=-0.5))
+    assert p.debug["mode"] != "drive"
+    a = p.act(obs(scan_of_circles(EMPTY, 0.075), pose=Pose2D(-0.2, 0.0, 0.0), v=-0.5))
+    assert not p._escaping
