@@ -16,7 +16,9 @@
 # Environment: BARN_DIR (../shared/barn), OUT (build/bench/dyn), WORKERS (2), TRIALS (3), STRESS_TRIALS (stress
 # and envelope; TRIALS), IDEAL_TRIALS (TRIALS), GRID_TRIALS (1),
 # GEN_COUNT (200), RELEASE (../shared/peer/lics_release_transformer_99.pth), ONLY (space-separated parts of:
-# gazebo stress envelope ideal robustness generated report; default all), MODEL_CARD (unset: leave it alone).
+# gazebo stress envelope ideal robustness generated report; default all), WHO (`lics`, `peers` or both: whose
+# benches run; default both; the peers' results do not change with the shipped chain), MODEL_CARD (unset: leave
+# it alone).
 set -euo pipefail
 BARN_DIR=${BARN_DIR:-../shared/barn}
 OUT=${OUT:-build/bench/dyn}
@@ -28,43 +30,47 @@ IDEAL_TRIALS=${IDEAL_TRIALS:-$TRIALS}
 GEN_COUNT=${GEN_COUNT:-200}
 RELEASE=${RELEASE:-../shared/peer/lics_release_transformer_99.pth}
 ONLY=${ONLY:-gazebo stress envelope robustness ideal generated report}
+WHO=${WHO:-lics peers}
 SPEEDS=1.2,1.4,1.6,1.8,2.0
 REL="--policy-opt lics_release:model=$RELEASE"
 B="lics bench --worlds $BARN_DIR --split test50 --planner reference --workers $WORKERS --no-progress"
 ENVELOPE="--dynamics-opt latency=0.1 --dynamics-opt tau_v=0.25 --dynamics-opt tau_w=0.25"
 mkdir -p "$OUT"
 want() { case " $ONLY " in *" $1 "*) return 0 ;; *) return 1 ;; esac; }
+# L and P run their command only for the shipped chain (lics) or only for its peers
+L() { case " $WHO " in *" lics "*) "$@" ;; esac; }
+P() { case " $WHO " in *" peers "*) "$@" ;; esac; }
 
 if want gazebo; then
-  $B --policy lics --safety on --speeds $SPEEDS --trials $TRIALS --dynamics gazebo --out $OUT/gazebo_lics
-  $B --policy fsmt,lics_paper,lics_release $REL --safety off --speeds $SPEEDS --trials $TRIALS --dynamics gazebo \
+  L $B --policy lics --safety on --speeds $SPEEDS --trials $TRIALS --dynamics gazebo --out $OUT/gazebo_lics
+  P $B --policy fsmt,lics_paper,lics_release $REL --safety off --speeds $SPEEDS --trials $TRIALS --dynamics gazebo \
      --out $OUT/gazebo_peers
 fi
 if want stress; then
-  $B --policy lics --safety on --speeds $SPEEDS --trials $STRESS_TRIALS --dynamics stress --out $OUT/stress_lics
-  $B --policy lics_release $REL --safety off --speeds $SPEEDS --trials $STRESS_TRIALS --dynamics stress --out $OUT/stress_release
+  L $B --policy lics --safety on --speeds $SPEEDS --trials $STRESS_TRIALS --dynamics stress --out $OUT/stress_lics
+  P $B --policy lics_release $REL --safety off --speeds $SPEEDS --trials $STRESS_TRIALS --dynamics stress --out $OUT/stress_release
 fi
 if want envelope; then
-  $B --policy lics --safety on --speeds 1.2,1.4,1.6,1.8 --trials $STRESS_TRIALS $ENVELOPE --out $OUT/envelope_lics
+  L $B --policy lics --safety on --speeds 1.2,1.4,1.6,1.8 --trials $STRESS_TRIALS $ENVELOPE --out $OUT/envelope_lics
 fi
 if want ideal; then
-  $B --policy lics --safety on --speeds $SPEEDS --trials $IDEAL_TRIALS --dynamics ideal --out $OUT/ideal_lics
+  L $B --policy lics --safety on --speeds $SPEEDS --trials $IDEAL_TRIALS --dynamics ideal --out $OUT/ideal_lics
 fi
 if want robustness; then
   for L in 0 0.05 0.1; do
     for T in 0 0.1 0.2; do
       D="--dynamics gazebo --dynamics-opt latency=$L --dynamics-opt tau_v=$T --dynamics-opt tau_w=$T"
-      $B --policy lics --safety on --speeds 1.4,2.0 --trials $GRID_TRIALS $D --out $OUT/grid_L${L}_T${T}_lics
-      $B --policy lics_paper,lics_release,fsmt $REL --safety off --speeds 1.4,2.0 --trials $GRID_TRIALS $D \
+      L $B --policy lics --safety on --speeds 1.4,2.0 --trials $GRID_TRIALS $D --out $OUT/grid_L${L}_T${T}_lics
+      P $B --policy lics_paper,lics_release,fsmt $REL --safety off --speeds 1.4,2.0 --trials $GRID_TRIALS $D \
          --out $OUT/grid_L${L}_T${T}_peers
     done
   done
 fi
 if want generated; then
-  lics worlds generate --count $GEN_COUNT --seed 5000 --out $OUT/generated_worlds
+  [ -d $OUT/generated_worlds ] || lics worlds generate --count $GEN_COUNT --seed 5000 --out $OUT/generated_worlds
   G="lics bench --worlds $OUT/generated_worlds --split all --planner reference --workers $WORKERS --no-progress --speeds 1.4,2.0"
-  $G --policy lics --safety on --trials 1 --dynamics gazebo --out $OUT/generated_lics
-  $G --policy lics_release,fsmt $REL --safety off --trials 1 --dynamics gazebo --out $OUT/generated_peers
+  L $G --policy lics --safety on --trials 1 --dynamics gazebo --out $OUT/generated_lics
+  P $G --policy lics_release,fsmt $REL --safety off --trials 1 --dynamics gazebo --out $OUT/generated_peers
 fi
 if want report; then
   CARD=()
