@@ -111,6 +111,8 @@ def test_shipped_policy_runs_the_motion_layer():
     assert [layer.name for layer in shipped.layers] == ["guide", "recovery", "motion"]
     assert [layer.name for layer in make_lics(2.0, 3.14, chain="nomotion").layers] == ["guide", "recovery"]
     assert [layer.name for layer in make_lics(2.0, 3.14, motion="false").layers] == ["guide", "recovery"]
+    assert shipped.layers[-1].estimator is not None  # the response is measured while driving
+    assert make_lics(2.0, 3.14, adapt="false").layers[-1].estimator is None
     stress = make_lics(2.0, 3.14, dynamics="stress")
     assert stress.layers[-1].model.dynamics.name == "stress"
 
@@ -127,10 +129,17 @@ def test_pace_slows_by_the_clearance_ahead():
     out = layer.command(near, Action(2.0, 0.4), _Ctx())
     assert out.v == pytest.approx(d / 1.0) and out.w == 0.4  # pace_turn=keep: the turn rate stays
     assert layer.paced == 1
-    scale = MotionLayer(MotionModel(Dynamics()), govern=False)  # the defaults: 0.85 s headway, 0.3 m standoff
-    scale.plan(near, None, _Ctx())
-    out = scale.command(near, Action(2.0, 0.4), _Ctx())
-    assert out.v == pytest.approx((d - 0.3) / 0.85)
+    # the defaults: 0.3 s headway + 1.5 x the response (latency + tau_v), 0.3 m standoff; the ideal robot: 0.3 s
+    scale = MotionLayer(MotionModel(Dynamics()), govern=False, adapt=False)
+    closer = Observation(scan=_scan(_wall_ahead(0.6), 1.0), pose=Pose2D(), velocity=Action(1.0, 0.0), stamp=1.0)
+    d6 = scale.clearance(closer.scan.points_base(4.0))
+    scale.plan(closer, None, _Ctx())
+    out = scale.command(closer, Action(2.0, 0.4), _Ctx())
+    assert out.v == pytest.approx((d6 - 0.3) / 0.3)
+    lagging = MotionLayer(MotionModel(Dynamics(latency=0.1, tau_v=0.25)), govern=False, adapt=False)
+    lagging.plan(near, None, _Ctx())
+    out = lagging.command(near, Action(2.0, 0.4), _Ctx())
+    assert out.v == pytest.approx((d - 0.3) / (0.3 + 1.5 * 0.35))
     assert out.w == pytest.approx(0.4 * out.v / 2.0)  # pace_turn=scale: the arc stays
     tight = Observation(scan=_scan(_wall_ahead(0.3), 1.0), pose=Pose2D(), velocity=Action(0.5, 0.0), stamp=1.0)
     layer.plan(tight, None, _Ctx())

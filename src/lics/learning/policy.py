@@ -250,7 +250,8 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
               guided_recovery: Any = True, chain: Optional[str] = None, motion: Any = True,
               dynamics: Optional[str] = None, pace: Any = None, pace_standoff: Any = None, pace_floor: Any = None,
               pace_min: Any = None, pace_cone: Any = None,
-              pace_turn: Any = None, govern: Any = None, **options: Any) -> LicsPolicy:
+              pace_turn: Any = None, govern: Any = None, adapt: Any = None, pace_lag: Any = None,
+              **options: Any) -> LicsPolicy:
     """Factory registered as ``lics`` in :func:`lics.policies.make_policy`.
 
     Args:
@@ -277,7 +278,9 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
         pace, pace_standoff, pace_floor, pace_min, pace_cone, pace_turn, govern: the motion layer's speed by
             clearance and braking governor (:class:`lics.runtime.motion.MotionLayer`: ``pace`` s of headway, 0
             turns it off; ``pace_standoff`` m; ``pace_floor`` a fraction of ``max_v``; ``pace_min`` m/s;
-            ``pace_cone`` degrees; ``pace_turn`` ``scale`` or ``keep``; ``govern`` true or false); unset: the
+            ``pace_cone`` degrees; ``pace_turn`` ``scale`` or ``keep``; ``govern`` true or false; ``pace_lag`` s
+            of headway per s of measured response); ``adapt`` true
+            or false: the latency, lags and turn gain measured while driving replace the profile's; unset: the
             layer's defaults.
 
     Raises:
@@ -312,7 +315,7 @@ def make_lics(max_v: float, max_w: float, model: str = DEFAULT_MODEL, backend: s
     motion_options = _motion_options(pace=pace, pace_standoff=pace_standoff, pace_floor=pace_floor,
                                      pace_min=pace_min,
                                      pace_cone=pace_cone, pace_turn=pace_turn,
-                                     govern=govern)
+                                     govern=govern, adapt=adapt, pace_lag=pace_lag)
     return LicsPolicy(ckpt, runner, max_v, max_w, lookahead=lookahead, action_mode=action_mode,
                       escape=bool(flags["escape"]), recovery=bool(flags["recovery"]),
                       background_replan=bool(flags["background_replan"]),
@@ -330,10 +333,10 @@ def _motion_options(**given: Any) -> dict:
             if str(value) not in ("keep", "scale"):
                 raise LicsPolicyError("pace_turn=%r: use keep or scale" % (value,))
             out[key] = str(value)
-        elif key == "govern":
+        elif key in ("govern", "adapt"):
             text = str(value).lower()
             if text not in ("true", "false", "1", "0", "on", "off"):
-                raise LicsPolicyError("govern=%r: use true or false" % (value,))
+                raise LicsPolicyError("%s=%r: use true or false" % (key, value))
             out[key] = text in ("true", "1", "on")
         else:
             try:

@@ -23,7 +23,10 @@ predicted pose to the network's input, its ``command`` hook governs the command 
 safety check of the chain; the safety nodelet still runs downstream). Its model is a
 :class:`lics.sim.dynamics.Dynamics` profile (``gazebo`` by default: the robot the package is tuned for); on the
 robot, ``Observation.extras["actuation_latency"]`` (lics_node's ``~actuation_latency``) replaces the profile's
-latency, and the scan's age is measured from its stamp.
+latency, and the scan's age is measured from its stamp. Once the robot has driven a second, the latency, the lags
+and the turn gain are the ones measured (:class:`lics.runtime.lag_estimate.LagEstimator`: the commands sent
+replayed against the velocities measured), so a robot that responds later than the profile says is governed as
+it is (``adapt=False`` keeps the profile).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ class MotionModel:
         from lics.sim.dynamics import resolve_dynamics
 
         self.dynamics = resolve_dynamics(dynamics)
+        self.prior = self.dynamics
         self.control_period = float(control_period)
         self.margin = float(margin)
         self.max_range = float(max_range)
@@ -71,6 +75,16 @@ class MotionModel:
     def reset(self) -> None:
         self.sent.clear()
         self.limited = 0
+        self.set_lags(self.prior.latency, self.prior.tau_v, self.prior.tau_w, self.prior.w_gain)
+
+    def set_lags(self, latency: float, tau_v: float, tau_w: float, w_gain: float) -> None:
+        """Replaces the model's latency, lags and turn gain (what :class:`lics.runtime.lag_estimate.LagEstimator`
+        measured); the acceleration limits stay the profile's."""
+        from dataclasses import replace
+
+        self.dynamics = replace(self.dynamics, latency=float(latency), tau_v=float(tau_v), tau_w=float(tau_w),
+                                w_gain=float(w_gain))
+        self._par[6], self._par[7] = self.dynamics.tau_v, self.dynamics.tau_w
 
     def record(self, stamp: float, cmd: Action) -> None:
         """Remembers the command sent at ``stamp``."""
@@ -282,10 +296,13 @@ class MotionLayer:
         model: the :class:`MotionModel`.
         predict_goal: take the local goal from the predicted pose (``False``: from the measured one).
         govern: slow commands to the braking governor's limit.
-        pace: the speed by clearance, a time headway in s: ``v <= clip(d / pace, pace_floor * max_v, max_v)``
-            with ``d`` the nearest return within ``pace_cone`` degrees of straight ahead (0: off). A robot that
+        pace: the speed by clearance, a time headway in s: ``v <= clip(d / headway, pace_floor * max_v, max_v)``
+            with ``d`` the nearest return within ``pace_cone`` degrees of straight ahead and ``headway = pace +
+            pace_lag * (latency + tau_v)`` (``pace`` 0: off). A robot that
             responds late needs room in proportion to its speed; the BARN score is full at 1 m/s on average, so
             slowing where it is tight costs little, and a low ``max_v`` is not slowed where ``d`` allows it.
+        pace_lag: s of headway added per s of the robot's response (the model's latency + ``tau_v``, measured
+            when ``adapt``): the headway is ``pace + pace_lag * (latency + tau_v)``.
         pace_standoff: m of the clearance the pace keeps out of the headway: ``d`` above is ``d - pace_standoff``.
         pace_floor: the least fraction of ``max_v`` the pace leaves.
         pace_min: the least speed the pace leaves, m/s (at most ``max_v``): the BARN score is full at 1 m/s on
@@ -293,25 +310,38 @@ class MotionLayer:
         pace_cone: half-angle of the cone the clearance is taken in, degrees.
         pace_turn: ``scale``: the turn rate is scaled with ``v`` (the arc is kept); ``keep``: it is kept when the
             pace slows ``v`` (the arc tightens, as the released submission does).
+        adapt: measure the robot's latency, lags and turn gain while it drives
+            (:class:`lics.runtime.lag_estimate.LagEstimator`) and let the prediction and the governor use them
+            in place of the profile's (which stand until the first fit).
 
-    The pace's defaults (0.85 s, 0.3 m, floor 0.3, 40°, scale) were chosen on the validation worlds (every fifth
-    world of the train split, one trial) under ``stress``, ``gazebo`` and the envelope latency 0.1 s with
-    tau 0.25 s: keeping the arc beat keeping the turn rate (100 / 100 % against 92 / 94 % in the envelope at
-    1.6 / 1.8 m/s with a clearance-proportional cap), and a headway with a standoff kept the score at
-    1.2 m/s (0.491 under ``gazebo``; 0.445 with a cap proportional to the clearance) at 98 % in the envelope.
+    The pace's defaults (0.3 s + 1.5 x the response, 0.3 m, floor 0.3, 40°, scale) were chosen on the validation
+    worlds (every fifth world of the train split, one trial) under ``ideal``, ``stress``, ``gazebo`` and the
+    envelope latency 0.1 s with tau 0.25 s: keeping the arc beat keeping the turn rate (100 / 100 % against
+    92 / 94 % in the envelope at 1.6 / 1.8 m/s with a clearance-proportional cap); a headway with a standoff kept
+    the score at 1.2 m/s; with the response measured, a headway that grows with it (0.35 s under ``gazebo``,
+    0.83 s in the envelope) kept every validation cell at 98-100 % and raised the score at 1.2 m/s under
+    ``gazebo`` from 0.475 (a fixed 0.85 s) to 0.495 (``models/results/dynamics/motion_ab_adapt_2026-12-25.json``).
     """
 
     name = "motion"
     recovering = False
 
     def __init__(self, model: Optional[MotionModel] = None, predict_goal: bool = True, govern: bool = True,
-                 pace: float = 0.85, pace_standoff: float = 0.3, pace_floor: float = 0.3, pace_min: float = 0.0,
+                 pace: float = 0.3, pace_standoff: float = 0.3, pace_floor: float = 0.3, pace_min: float = 0.0,
                  pace_cone: float = 40.0,
-                 pace_turn: str = "scale") -> None:
+                 pace_turn: str = "scale", adapt: bool = True, pace_lag: float = 1.5) -> None:
         self.model = model or MotionModel()
+        self.adapt = bool(adapt)
+        self.estimator = None
+        if self.adapt:
+            from lics.runtime.lag_estimate import LagEstimator
+
+            m = self.model
+            self.estimator = LagEstimator(m.prior, m.acc_v, m.acc_w, window=max(4, int(round(1.0 / m.control_period))))
         self.predict_goal = bool(predict_goal)
         self.govern = bool(govern)
         self.pace = max(0.0, float(pace))
+        self.pace_lag = max(0.0, float(pace_lag))
         self.pace_standoff = max(0.0, float(pace_standoff))
         self.pace_floor = min(1.0, max(0.0, float(pace_floor)))
         self.pace_min = max(0.0, float(pace_min))
@@ -324,10 +354,14 @@ class MotionLayer:
 
     def reset(self) -> None:
         self.model.reset()
+        if self.estimator is not None:
+            self.estimator.reset()
         self.paced = 0
         self._pred = None
 
     def _latency(self, obs: Observation) -> Optional[float]:
+        if self.estimator is not None and self.estimator.estimate.windows > 0:
+            return None  # measured: the model's latency is the estimate
         lat = obs.extras.get("actuation_latency") if obs.extras else None
         return float(lat) if isinstance(lat, (int, float)) and math.isfinite(lat) and lat >= 0 else None
 
@@ -335,6 +369,11 @@ class MotionLayer:
         if not math.isfinite(float(obs.stamp)):
             self._pred = None
             return plan
+        if self.estimator is not None and obs.velocity is not None:
+            est = self.estimator.observe(float(obs.stamp), float(obs.velocity.v), float(obs.velocity.w),
+                                         self.model.sent)
+            if est is not None:
+                self.model.set_lags(est.latency, est.tau_v, est.tau_w, est.w_gain)
         self._pred = self.model.predict(obs, self._latency(obs))
         if self.predict_goal:
             ctx.pose = obs.pose.compose(self._pred[1])
@@ -354,7 +393,9 @@ class MotionLayer:
             pts = obs.scan.points_base(self.model.max_range)
             if self.pace > 0.0 and ctx.max_v > 0.0:
                 d = self.clearance(pts) - self.pace_standoff
-                cap = min(ctx.max_v, max(self.pace_floor * ctx.max_v, self.pace_min, d / self.pace))
+                dyn = self.model.dynamics
+                headway = self.pace + self.pace_lag * (dyn.latency + dyn.tau_v)
+                cap = min(ctx.max_v, max(self.pace_floor * ctx.max_v, self.pace_min, d / headway))
                 if out.v > cap:
                     k = cap / out.v
                     out = Action(cap, out.w * k if self.pace_turn == "scale" else out.w)

@@ -2,9 +2,10 @@
 
 The local goal (:func:`lics.geometry.local_goal`), the network's scan (:func:`lics.data.features.scan_input`),
 the scan's points (:meth:`lics.types.Scan.points_base`) and
-the blind-side memory's cells (:mod:`lics.runtime.blind`) and the motion layer's braking rollout
-(:func:`lics.runtime.motion.braking_hits`, :func:`~lics.runtime.motion.cone_clearance`) are numba kernels: their first call in a process loads
-them from numba's cache (about 0.15 s together) or, on the first run after an install, compiles them (seconds).
+the blind-side memory's cells (:mod:`lics.runtime.blind`), the motion layer's braking rollout
+(:func:`lics.runtime.motion.braking_hits`, :func:`~lics.runtime.motion.cone_clearance`) and its measurement of
+the robot's response (:func:`lics.runtime.lag_estimate.replay_errors`) are numba kernels: their first call in a
+process loads them from numba's cache (about 0.15 s together) or, on the first run after an install, compiles them (seconds).
 :func:`warm_kernels` makes that first call on a throwaway input, so ``lics_node`` answers its first scan within
 a control period and ``LicsPolicy``'s first ``act()`` does not wait; nothing it computes is kept.
 """
@@ -41,4 +42,9 @@ def warm_kernels() -> None:
         par = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.05, 0.1, 0.1, 4.9, 25.0, 0.25, 0.2, 0.02, 3.0])
         braking_hits(np.array([[2.0, 0.0]]), par, 1.0, 0.0)  # the motion layer's braking rollout
         cone_clearance(np.array([[2.0, 0.0]]), 0.7)  # its speed by clearance
+        from lics.runtime.lag_estimate import replay_errors
+
+        t = np.array([0.0, 0.05])
+        one = np.ones(1)
+        replay_errors(t, t, t, t, one, one, one, 4.9, 0.01, np.zeros((1, 1, 1)))  # its measured response
         _warmed = True
