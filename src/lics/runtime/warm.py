@@ -5,7 +5,8 @@ the scan's points (:meth:`lics.types.Scan.points_base`) and
 the blind-side memory's cells (:mod:`lics.runtime.blind`), the motion layer's braking rollout
 (:func:`lics.runtime.motion.braking_hits`, :func:`~lics.runtime.motion.cone_clearance`) and its measurement of
 the robot's response (:func:`lics.runtime.lag_estimate.replay_errors`) are numba kernels: their first call in a
-process loads them from numba's cache (about 0.15 s together) or, on the first run after an install, compiles them (seconds).
+process loads them from numba's cache (about 0.15 s together) or, on the first run after an install, compiles
+them (seconds).
 :func:`warm_kernels` makes that first call on a throwaway input, so ``lics_node`` answers its first scan within
 a control period and ``LicsPolicy``'s first ``act()`` does not wait; nothing it computes is kept.
 """
