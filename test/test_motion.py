@@ -206,3 +206,48 @@ def test_braking_kernel_agrees_with_the_step_by_step_rollout():
 class _Ctx:
     pose = None
     max_v = 2.0
+
+
+def _predict_reference(sent, v, w, lat, now, dyn, acc_v, acc_w):
+    """The prediction through the latency step by step in plain Python, over every command sent."""
+    n = max(1, int(math.ceil(lat / 0.01)))
+    h = lat / n
+    fv, fw = v, w
+    kv = 1.0 if dyn.tau_v <= 0 else -math.expm1(-h / dyn.tau_v)
+    kw = 1.0 if dyn.tau_w <= 0 else -math.expm1(-h / dyn.tau_w)
+    x = y = th = 0.0
+    t = now
+    for _ in range(n):
+        acting = [c for c in sent if c[0] + lat <= t + 1e-9]
+        if acting:
+            fv += (acting[-1][1] - fv) * kv
+            fw += (acting[-1][2] * dyn.w_gain - fw) * kw
+        v += min(max(fv - v, -acc_v * h), acc_v * h)
+        w += min(max(fw - w, -acc_w * h), acc_w * h)
+        if abs(w) < 1e-9:
+            x, y = x + v * h * math.cos(th), y + v * h * math.sin(th)
+        else:
+            th1 = th + w * h
+            x, y, th = x + v / w * (math.sin(th1) - math.sin(th)), y - v / w * (math.cos(th1) - math.cos(th)), th1
+        t += h
+    return x, y, th, v, w
+
+
+def test_prediction_kernel_agrees_with_the_step_by_step_rollout():
+    rng = np.random.default_rng(5)
+    for dyn in (resolve_dynamics("gazebo"), resolve_dynamics("stress"),
+                Dynamics(latency=0.2, tau_v=0.25, tau_w=0.25, w_gain=1.25)):
+        model = MotionModel(dyn)
+        sent = []
+        for k in range(40):  # more than the kernel's 16 newest: the old ones never act
+            c = (0.05 * k, float(rng.uniform(0, 2)), float(rng.uniform(-2, 2)))
+            model.record(c[0], Action(c[1], c[2]))
+            sent.append(c)
+            obs = Observation(scan=_scan(np.full(SPEC.beams, np.inf), c[0]), pose=Pose2D(),
+                              velocity=Action(float(rng.uniform(0, 2)), float(rng.uniform(-1, 1))), stamp=c[0] + 0.01)
+            _, from_now, v, w = model.predict(obs)
+            ref = _predict_reference(sent, obs.velocity.v, obs.velocity.w, dyn.latency, obs.stamp, dyn, model.acc_v,
+                                     model.acc_w)
+            assert (from_now.x, from_now.y, from_now.yaw, v, w) == pytest.approx(ref, abs=1e-12)
+    model.record(0.0, Action(1.0, 0.0))  # time went backwards: the old commands are forgotten
+    assert len(model.sent) == 1 and model._n_recent == 1

@@ -39,7 +39,7 @@ import numpy as np
 
 from lics.types import Action, Observation, Pose2D
 
-__all__ = ["SCALES", "MotionLayer", "MotionModel", "braking_hits", "cone_clearance"]
+__all__ = ["SCALES", "MotionLayer", "MotionModel", "braking_hits", "cone_clearance", "predict_through"]
 
 
 class MotionModel:
@@ -66,6 +66,10 @@ class MotionModel:
         self.acc_v = min(20.0, self.dynamics.max_acc_v)
         self.acc_w = min(25.0, self.dynamics.max_acc_w)
         self.sent: Deque[Tuple[float, float, float]] = deque(maxlen=64)
+        # the newest 16 of them (0.8 s at 20 Hz; the latency is at most 0.5 s) as rows stamp, v, w
+        self._recent = np.zeros((3, 16))
+        self._n_recent = 0
+        self._out = np.zeros(5)
         self.limited = 0
         fp = self.footprint
         d = self.dynamics
@@ -74,6 +78,7 @@ class MotionModel:
 
     def reset(self) -> None:
         self.sent.clear()
+        self._n_recent = 0
         self.limited = 0
         self.set_lags(self.prior.latency, self.prior.tau_v, self.prior.tau_w, self.prior.w_gain)
 
@@ -90,16 +95,16 @@ class MotionModel:
         """Remembers the command sent at ``stamp``."""
         if self.sent and stamp < self.sent[-1][0]:  # time went backwards (a reset): forget the old ones
             self.sent.clear()
+            self._n_recent = 0
         self.sent.append((float(stamp), float(cmd.v), float(cmd.w)))
-
-    def _command_at(self, t: float) -> Optional[Tuple[float, float]]:
-        """The command that acts at ``t`` (the last one sent at or before ``t - latency``), if any."""
-        lat = self.dynamics.latency
-        for i in range(len(self.sent) - 1, -1, -1):  # the stamps ascend: the newest that acts is found first
-            ts, v, w = self.sent[i]
-            if ts + lat <= t + 1e-9:
-                return v, w
-        return None
+        buf = self._recent  # the newest commands as arrays, for the prediction's kernel
+        if self._n_recent < buf.shape[1]:
+            k = self._n_recent
+            self._n_recent += 1
+        else:
+            buf[:, :-1] = buf[:, 1:]
+            k = buf.shape[1] - 1
+        buf[0, k], buf[1, k], buf[2, k] = float(stamp), float(cmd.v), float(cmd.w)
 
     def predict(self, obs: Observation, latency: Optional[float] = None) -> Tuple[Pose2D, Pose2D, float, float]:
         """Where the robot will be, and how fast, when this step's command takes effect.
@@ -123,22 +128,10 @@ class MotionModel:
         ax, ay, ath = _arc(0.0, 0.0, 0.0, v, w, age) if age > 0.0 else (0.0, 0.0, 0.0)
         x = y = th = 0.0
         if lat > 0.0:
-            n = max(1, int(math.ceil(lat / 0.01)))
-            h = lat / n
-            fv, fw = v, w  # the lag's state: what the robot does now
-            kv = 1.0 if dyn.tau_v <= 0 else -math.expm1(-h / dyn.tau_v)
-            kw = 1.0 if dyn.tau_w <= 0 else -math.expm1(-h / dyn.tau_w)
-            dv, dw = self.acc_v * h, self.acc_w * h
-            t = now
-            for _ in range(n):
-                c = self._command_at(t)
-                if c is not None:
-                    fv += (c[0] - fv) * kv
-                    fw += (c[1] * dyn.w_gain - fw) * kw
-                v += min(max(fv - v, -dv), dv)
-                w += min(max(fw - w, -dw), dw)
-                x, y, th = _arc(x, y, th, v, w, h)
-                t += h
+            out = self._out
+            predict_through(v, w, lat, now, self._recent, self._n_recent, dyn.tau_v, dyn.tau_w, dyn.w_gain,
+                            self.acc_v, self.acc_w, out)
+            x, y, th, v, w = float(out[0]), float(out[1]), float(out[2]), float(out[3]), float(out[4])
         from_now = Pose2D(x, y, th)
         from_scan = Pose2D(ax, ay, ath).compose(from_now)
         return from_scan, from_now, v, w
@@ -266,6 +259,50 @@ def braking_hits(points, par, cv, cw):  # pragma: no cover - compiled
             if abs(pc[j] * dx + ps[j] * dy) <= hl and abs(-ps[j] * dx + pc[j] * dy) <= hw:
                 return True
     return False
+
+
+@_kernel
+def predict_through(v, w, lat, now, recent, n, tau_v, tau_w, w_gain, acc_v, acc_w, out):  # pragma: no cover
+    """The motion through the latency ``lat`` from now (:meth:`MotionModel.predict`): the commands ``recent``
+    (rows stamp, v, w; the first ``n`` columns, stamps ascending) act ``lat`` after their stamps through the lags
+    and the acceleration limits, in steps of at most 10 ms. Writes ``x, y, yaw, v, w`` (the pose in the frame of
+    the robot now, the velocities then) into ``out``."""
+    m = max(1, int(np.ceil(lat / 0.01)))
+    h = lat / m
+    fv = v  # the lag's state: what the robot does now
+    fw = w
+    kv = 1.0 if tau_v <= 0 else -np.expm1(-h / tau_v)
+    kw = 1.0 if tau_w <= 0 else -np.expm1(-h / tau_w)
+    dv = acc_v * h
+    dw = acc_w * h
+    x = 0.0
+    y = 0.0
+    th = 0.0
+    t = now
+    for _ in range(m):
+        j = n - 1  # the command acting at t: the newest sent at or before t - lat
+        while j >= 0 and recent[0, j] + lat > t + 1e-9:
+            j -= 1
+        if j >= 0:
+            fv += (recent[1, j] - fv) * kv
+            fw += (recent[2, j] * w_gain - fw) * kw
+        v += min(max(fv - v, -dv), dv)
+        w += min(max(fw - w, -dw), dw)
+        if abs(w) < 1e-9:
+            x += v * h * np.cos(th)
+            y += v * h * np.sin(th)
+        else:
+            th1 = th + w * h
+            r = v / w
+            x += r * (np.sin(th1) - np.sin(th))
+            y -= r * (np.cos(th1) - np.cos(th))
+            th = th1
+        t += h
+    out[0] = x
+    out[1] = y
+    out[2] = th
+    out[3] = v
+    out[4] = w
 
 
 @_kernel

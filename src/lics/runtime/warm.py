@@ -3,7 +3,8 @@
 The local goal (:func:`lics.geometry.local_goal`), the network's scan (:func:`lics.data.features.scan_input`),
 the scan's points (:meth:`lics.types.Scan.points_base`) and
 the blind-side memory's cells (:mod:`lics.runtime.blind`), the motion layer's braking rollout
-(:func:`lics.runtime.motion.braking_hits`, :func:`~lics.runtime.motion.cone_clearance`) and its measurement of
+(:func:`lics.runtime.motion.braking_hits`, :func:`~lics.runtime.motion.cone_clearance`), its prediction
+(:func:`~lics.runtime.motion.predict_through`) and its measurement of
 the robot's response (:func:`lics.runtime.lag_estimate.replay_errors`) are numba kernels: their first call in a
 process loads them from numba's cache (about 0.15 s together) or, on the first run after an install, compiles
 them (seconds).
@@ -38,11 +39,12 @@ def warm_kernels() -> None:
         local_goal(Path(np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])), Pose2D(), 2.0)
         scan_input(np.full(720, 1.0), 0.1, 30.0, InputSpec())  # the network's scan
         BlindSideMemory(StallConfig()).remember(Scan(np.full(720, 1.0)), Pose2D(), 0.0)  # points, cells
-        from lics.runtime.motion import braking_hits, cone_clearance
+        from lics.runtime.motion import braking_hits, cone_clearance, predict_through
 
         par = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.05, 0.1, 0.1, 4.9, 25.0, 0.25, 0.2, 0.02, 3.0])
         braking_hits(np.array([[2.0, 0.0]]), par, 1.0, 0.0)  # the motion layer's braking rollout
         cone_clearance(np.array([[2.0, 0.0]]), 0.7)  # its speed by clearance
+        predict_through(1.0, 0.0, 0.03, 1.0, np.zeros((3, 2)), 1, 0.03, 0.05, 1.5, 4.9, 11.3, np.zeros(5))  # prediction
         from lics.runtime.lag_estimate import replay_errors
 
         t = np.array([0.0, 0.05])
