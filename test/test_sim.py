@@ -8,12 +8,15 @@ import numpy as np
 import pytest
 
 from lics.sim import JACKAL_LENGTH, SimConfig, SimError, Simulator
+from lics.sim.dynamics import Dynamics
 from lics.types import Action, Pose2D, ScanSpec
 from lics.world import World, generate_world
 
 MOUNT = 0.055
 R = 0.075
-FAST = dict(max_acc_v=1e9, max_acc_w=1e9)  # no acceleration limit: commands take effect at once
+# almost no acceleration limit (the simulator's none, the ground's of the dynamics its largest): commands take effect
+# within a few milliseconds
+FAST = dict(max_acc_v=1e9, max_acc_w=1e9, dynamics=Dynamics(name="fast", max_acc_v=100.0, max_acc_w=200.0))
 
 
 def _one_cylinder(x: float, y: float) -> World:
@@ -152,9 +155,12 @@ def test_rotating_in_place_next_to_a_cylinder_hits_with_the_corner():
 
 def test_exact_arc_integration():
     sim = _sim(World(cylinders=np.zeros((0, 2))), **FAST)
+    sim.step(Action(1.0, 1.0), 0.1)  # up to speed (the ground's acceleration bound)
+    assert sim.velocity == Action(1.0, 1.0)
+    p0 = sim.pose_world
     for _ in range(10):
-        sim.step(Action(1.0, 1.0), math.pi / 20)  # a quarter circle of radius 1
-    p = sim.pose_world
+        sim.step(Action(1.0, 1.0), math.pi / 20)  # then a quarter circle of radius 1, exactly
+    p = p0.inverse().compose(sim.pose_world)
     assert (p.x, p.y, p.yaw) == pytest.approx((1.0, 1.0, math.pi / 2), abs=1e-9)
 
 

@@ -9,6 +9,16 @@ What the BARN harness (``run.py``) does, reproduced here:
 - score (``nav_metric``) = success · T* / clip(T, 2T*, 8T*), T* = reference path length / 2 m/s;
 - one ``out.txt`` line per trial: ``world_idx success collided timeout time nav_metric``.
 
+DynaBARN worlds (indices 300-359, :class:`lics.world.dynabarn.DynaBarnWorld`: moving cylinders) run the
+harness's protocol for them: spawn (11, 0, yaw 3.14), goal (-9, 0) (i.e. (-20, 0) in ``odom``) within 1 m, the
+same 100 s timeout from the moment the robot has moved 0.1 m, a collision (with a wall or a moving obstacle,
+whoever moved) ends the trial. The obstacles start at an animation time drawn from the trial's seed
+(:func:`lics.sim.simulator.animation_phase`) unless ``SimConfig.dynabarn_phase`` fixes it. The score has two
+versions: ``harness_nav_metric``, run.py's own (0.125 for every success: its T* is negative), which the
+``out.txt`` line carries as the harness writes it; and ``nav_metric``, the intended one (T* = 20 m / 2 m/s =
+10 s), which the tables show. The global planner sees the static world only (a scan without the moving
+obstacles: the walls a map would hold), unless ``TrialConfig.planner_sees_moving``.
+
 Each control step (``control_rate`` Hz): scan + odometry → ``planner.update`` → ``policy.act`` (the label) →
 Gaussian execution noise (``exec_noise``, clipped to the speed limits) → ``safety.filter`` (the last gate before
 the motors, as the safety nodelet) → simulator. A policy or safety filter that raises is logged and its command
@@ -25,11 +35,14 @@ from typing import Any, Callable, Dict, Iterable, List, Optional
 
 import numpy as np
 
-from lics.planning.base import GlobalPlanner
+from lics.planning.base import GlobalPlanner, StraightPlanner
+from lics.planning.reference import ReferencePlanner
 from lics.policies import Policy
 from lics.sim import SimConfig, Simulator
+from lics.sim.simulator import animation_phase
 from lics.types import STOP, Action, Observation, Path, Pose2D, Scan
 from lics.world import BARN_GOAL_WORLD, BARN_START_WORLD, World
+from lics.world import dynabarn as _dynabarn
 
 try:
     from typing import Protocol
@@ -46,6 +59,7 @@ __all__ = [
     "TrialResult",
     "aggregate",
     "goal_odom",
+    "is_dynabarn",
     "run_trial",
     "score",
 ]
@@ -79,6 +93,8 @@ class TrialConfig:
         exec_noise: σ of the Gaussian noise added to the executed v (m/s) and ω (rad/s).
         scan_noise: σ of the LiDAR range noise, m.
         sim: simulator parameters; ``scan_noise`` above overrides ``sim.scan_noise``.
+        planner_sees_moving: in a world with moving obstacles, give the global planner the full scan (True) instead
+            of the scan of the static world alone (False, the default: it plans on the walls).
     """
 
     max_v: float = 0.5
@@ -90,6 +106,7 @@ class TrialConfig:
     exec_noise: float = 0.0
     scan_noise: float = 0.001
     sim: SimConfig = field(default_factory=SimConfig)
+    planner_sees_moving: bool = False
 
     def check(self) -> None:
         """Raises :class:`BarnError` naming the first invalid value."""
@@ -149,6 +166,15 @@ class TrialResult:
         steps: number of control steps.
         velocities: ``(n, 2)`` the true ``(v, w)`` at each trajectory row.
         world_name: the world's name.
+        harness_nav_metric: the score as the harness's ``run.py`` computes it (for a DynaBARN world 0.125 for
+            every success, its T* being negative; elsewhere equal to ``nav_metric``).
+        dynabarn: the trial ran the DynaBARN protocol (moving obstacles).
+        phase: the moving obstacles' animation time at the trial's start, s (0 without moving obstacles).
+        collision_kind: ``"robot"`` (the robot moved into the obstacle) or ``"obstacle"`` (hit while standing,
+            turning away or backing off), None without a collision (:attr:`lics.sim.Simulator.collision_kind`).
+        collision_info: the simulator's :attr:`~lics.sim.Simulator.collision_info` (approach speeds, obstacle),
+            or None.
+        control_dt: s between two trajectory rows.
     """
 
     world_idx: int
@@ -163,20 +189,30 @@ class TrialResult:
     steps: int
     velocities: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     world_name: str = ""
+    harness_nav_metric: float = float("nan")
+    dynabarn: bool = False
+    phase: float = 0.0
+    collision_kind: Optional[str] = None
+    collision_info: Optional[Dict[str, Any]] = None
+    control_dt: float = 0.05
 
     @property
     def outcome(self) -> str:
         return "success" if self.success else "collision" if self.collided else "timeout" if self.timeout else "stop"
 
     def out_line(self) -> str:
-        """The harness's ``out.txt`` line: ``world_idx success collided timeout time nav_metric``."""
+        """The harness's ``out.txt`` line: ``world_idx success collided timeout time nav_metric``.
+
+        The last column is the score the harness writes: for a DynaBARN trial run.py's own
+        (:attr:`harness_nav_metric`, 0.125 for every success), elsewhere :attr:`nav_metric`.
+        """
         return "%d %d %d %d %.4f %.4f" % (
             self.world_idx,
             int(self.success),
             int(self.collided),
             int(self.timeout),
             self.time,
-            self.nav_metric,
+            self.harness_nav_metric if self.dynabarn else self.nav_metric,
         )
 
 
@@ -189,9 +225,21 @@ def score(success: bool, time: float, optimal_time: float) -> float:
     return float(optimal_time / np.clip(time, 2.0 * optimal_time, 8.0 * optimal_time))
 
 
-def goal_odom() -> np.ndarray:
-    """The goal in odom, ``(2,)``: (0, 10)."""
+def goal_odom(world: Optional[World] = None) -> np.ndarray:
+    """The goal in odom, ``(2,)``: (0, 10) in BARN, (-20, 0) in a DynaBARN ``world``."""
+    if world is not None and is_dynabarn(world):
+        sx, sy, _ = _dynabarn.START_WORLD
+        gx, gy = _dynabarn.GOAL_WORLD
+        return np.array([gx - sx, gy - sy])
     return np.array([BARN_GOAL_WORLD[0] - BARN_START_WORLD[0], BARN_GOAL_WORLD[1] - BARN_START_WORLD[1]])
+
+
+def is_dynabarn(world: World) -> bool:
+    """Whether ``world`` runs the DynaBARN protocol: a :class:`lics.world.dynabarn.DynaBarnWorld`, or a world
+    with moving obstacles and a DynaBARN index (300-359)."""
+    if isinstance(world, _dynabarn.DynaBarnWorld):
+        return True
+    return bool(world.moving) and world.index is not None and int(world.index) in _dynabarn.DYNABARN_INDICES
 
 
 def _safe_action(a: object, where: str) -> Action:
@@ -237,10 +285,25 @@ def run_trial(
     )
     sim = Simulator(world, sim_cfg, seed=int(seeds[0].generate_state(1)[0]))
     exec_rng = np.random.default_rng(seeds[1])
-    start = Pose2D(*BARN_START_WORLD)
-    sim.reset(start)
-    goal_w = np.array(BARN_GOAL_WORLD, dtype=np.float64)
-    goal = goal_odom()
+    dyna = is_dynabarn(world)
+    if dyna:
+        start = Pose2D(*_dynabarn.START_WORLD)
+        goal_w = np.array(_dynabarn.GOAL_WORLD, dtype=np.float64)
+        goal_radius = float(_dynabarn.GOAL_RADIUS)
+    else:
+        start = Pose2D(*BARN_START_WORLD)
+        goal_w = np.array(BARN_GOAL_WORLD, dtype=np.float64)
+        goal_radius = GOAL_RADIUS
+    moving = bool(world.moving)
+    if moving:
+        longest = max(o.loop_s for o in world.moving)
+        sim.reset(start, phase=animation_phase(int(cfg.seed), longest))  # SimConfig.dynabarn_phase wins
+    else:
+        sim.reset(start)
+    goal = goal_odom(world)
+    # the reference and straight plans never read the scan: no second cast for them
+    plan_static = (moving and not cfg.planner_sees_moving
+                   and not isinstance(planner, (StraightPlanner, ReferencePlanner)))
     pose0, _ = sim.odometry()
     policy.reset()
     if driver is not None:
@@ -248,7 +311,10 @@ def run_trial(
     planner.reset(pose0, goal)
     dt = 1.0 / cfg.control_rate
     try:
-        t_star = world.optimal_time() if world.path_cells is not None else float("nan")
+        if dyna:
+            t_star = float(_dynabarn.OPTIMAL_TIME)
+        else:
+            t_star = world.optimal_time() if world.path_cells is not None else float("nan")
     except ValueError:
         t_star = float("nan")
 
@@ -265,7 +331,7 @@ def run_trial(
         vels.append((vw.v, vw.w))
         if sim.collided:
             break
-        if math.hypot(pw.x - goal_w[0], pw.y - goal_w[1]) < GOAL_RADIUS:
+        if math.hypot(pw.x - goal_w[0], pw.y - goal_w[1]) < goal_radius:
             success = True
             break
         if sim.time - (start_time if start_time is not None else 0.0) >= cfg.timeout - 1e-9:
@@ -274,7 +340,7 @@ def run_trial(
         scan = sim.scan()
         pose, vel = sim.odometry()
         try:
-            plan = planner.update(scan, pose, t)
+            plan = planner.update(sim.static_scan() if plan_static else scan, pose, t)
         except Exception:  # a planner failure must not kill the loop: keep the last plan
             log.exception("planner %s failed at t=%.2f; keeping the previous plan", getattr(planner, "name", "?"), t)
         obs = Observation(scan=scan, pose=pose, velocity=vel, plan=plan, goal=goal, stamp=t)
@@ -324,19 +390,31 @@ def run_trial(
     end = sim.time
     elapsed = end - (start_time if start_time is not None else 0.0)
     timeout = (not success) and (not sim.collided)
+    if dyna:
+        nav = _dynabarn.intended_nav_metric(success, elapsed)
+        harness_nav = _dynabarn.harness_nav_metric(success, elapsed)
+    else:
+        nav = score(success, elapsed, t_star)
+        harness_nav = nav
     return TrialResult(
         world_idx=int(world.index) if world.index is not None else -1,
         success=success,
         collided=bool(sim.collided),
         timeout=timeout,
         time=float(elapsed),
-        nav_metric=score(success, elapsed, t_star),
+        nav_metric=nav,
         optimal_time=float(t_star),
         trajectory=np.array(traj, dtype=np.float64).reshape(-1, 3),
         collision_point=None if sim.collision_point is None else np.asarray(sim.collision_point, dtype=np.float64),
         steps=steps,
         velocities=np.array(vels, dtype=np.float64).reshape(-1, 2),
         world_name=world.name,
+        harness_nav_metric=harness_nav,
+        dynabarn=dyna,
+        phase=float(sim.phase),
+        collision_kind=sim.collision_kind,
+        collision_info=None if sim.collision_info is None else dict(sim.collision_info),
+        control_dt=dt,
     )
 
 

@@ -24,6 +24,16 @@ those trials run again; changed code or a retrained model file runs them all aga
 
 Determinism: trial ``k`` on world ``w`` gets the seed ``trial_seed(seed, w, k)`` (the same for every policy,
 planner and speed: paired comparisons), so results are identical for a given seed whatever the worker count.
+
+DynaBARN worlds (``--split dynabarn``, indices 300-359, a folder with a ``keyframes.json``) run the harness's
+protocol for them (:mod:`lics.barn`); the trial's seed also decides where the moving obstacles are at its start
+(the same for every policy and speed: paired again), unless ``BenchConfig.phase`` fixes that animation time.
+Their records add ``protocol: "dynabarn"``, ``harness_nav_metric`` (run.py's score, 0.125 for every success;
+the ``out_line`` carries it, as the harness writes it), ``phase``, ``collision_kind`` (``robot``: the robot moved
+into the obstacle, ``obstacle``: it was hit while standing, turning away or backing off) and ``collision``
+(approach speeds); their ``nav_metric`` and the aggregates' ``avg_score`` are the intended score
+(T* = 10 s). Without a world folder the split's DynaBARN worlds are generated
+(:func:`lics.world.generate_dynabarn_world`).
 """
 
 from __future__ import annotations
@@ -94,6 +104,8 @@ class BenchConfig:
         generated_dir: where generated worlds are written when ``worlds`` is None.
         store_trajectories: keep each trial's trajectory (every 5th row, mm) in ``results.json``.
         dynamics: the robot's dynamics (:class:`lics.sim.dynamics.Dynamics`; default the ``gazebo`` profile).
+        phase: the moving obstacles' animation time at every trial's start, s (DynaBARN); None (default) draws it
+            from each trial's seed.
     """
 
     worlds: Optional[str] = None
@@ -114,6 +126,7 @@ class BenchConfig:
     generated_dir: Optional[str] = None
     store_trajectories: bool = False
     dynamics: Any = None
+    phase: Optional[float] = None
 
     def __post_init__(self) -> None:
         from lics.sim.dynamics import resolve_dynamics
@@ -136,6 +149,8 @@ class BenchConfig:
             raise BenchError("max_w=%r must be a positive turn rate" % (self.max_w,))
         if not (self.exec_noise >= 0 and self.trial_timeout > 0):
             raise BenchError("exec_noise must be ≥ 0 and trial_timeout > 0")
+        if self.phase is not None and not (math.isfinite(self.phase) and self.phase >= 0):
+            raise BenchError("phase=%r must be an animation time >= 0 s" % (self.phase,))
         if self.worlds is None and self.generated_dir is None:
             raise BenchError("without a world folder, generated_dir must say where to generate worlds")
         unknown = set(self.policy_options) - set(self.policies)
@@ -163,6 +178,7 @@ class TrialTask:
     safety: bool
     store_trajectory: bool = False
     dynamics: Dict[str, Any] = field(default_factory=dict)
+    phase: Optional[float] = None  # a fixed DynaBARN animation time at the start, s; None: from the seed
 
     @property
     def group(self) -> Tuple[str, str, float, bool]:
@@ -217,6 +233,8 @@ def task_key(task: TrialTask, code: str = "") -> str:
     """A hash of everything that decides a trial's result: the task (the world folder as an absolute path),
     the files its options name, and ``code`` (:func:`code_fingerprint`)."""
     d = asdict(task)
+    if d.get("phase") is None:  # the default: keys of trials run before the option existed stay valid
+        d.pop("phase", None)
     d["world_dir"] = os.path.abspath(task.world_dir)
     d["_files"] = _file_stamps(task)
     d["_code"] = code
@@ -296,7 +314,15 @@ def prepare_worlds(config: BenchConfig) -> Tuple[str, List[int]]:
     if config.worlds is not None:
         return config.worlds, indices
     folder = str(config.generated_dir)
-    for i in indices:
+    from lics.world.dynabarn import DYNABARN_FIRST_INDEX, generate_dynabarn_world, write_dynabarn_folder
+
+    dyna = [i for i in indices if i >= DYNABARN_FIRST_INDEX]
+    if dyna and len(dyna) != len(indices):
+        raise BenchError("split %r mixes BARN and DynaBARN indices; generate them into separate runs" % config.split)
+    if dyna:
+        write_dynabarn_folder(folder, [generate_dynabarn_world(config.world_seed, index=i) for i in dyna])
+        _load_world.cache_clear()
+    for i in indices if not dyna else []:
         w = generate_world(config.world_seed + i, index=i)
         write_world(w, folder, i)
     LOG.info("generated %d worlds into %s", len(indices), folder)
@@ -337,6 +363,7 @@ def expand_tasks(config: BenchConfig, folder: str, indices: Sequence[int]) -> Li
                                 safety=bool(config.safety),
                                 store_trajectory=bool(config.store_trajectories),
                                 dynamics=config.dynamics.to_dict(),
+                                phase=None if config.phase is None else float(config.phase),
                             )
                         )
     return tasks
@@ -365,7 +392,7 @@ def run_task(task: TrialTask) -> Dict[str, Any]:
     dynamics = resolve_dynamics(task.dynamics or "ideal")
     cfg = TrialConfig(
         max_v=task.max_v, max_w=task.max_w, seed=task.seed, exec_noise=task.exec_noise, timeout=task.trial_timeout,
-        sim=SimConfig(dynamics=dynamics),
+        sim=SimConfig(dynamics=dynamics, dynabarn_phase=task.phase),
     )
     t0 = time.perf_counter()
     r = run_trial(world, policy, planner, cfg, safety=safety)
@@ -397,6 +424,14 @@ def run_task(task: TrialTask) -> Dict[str, Any]:
     }
     if r.collision_point is not None:
         rec["collision_point"] = [round(float(v), 4) for v in r.collision_point]
+    if r.dynabarn:
+        rec["protocol"] = "dynabarn"
+        rec["harness_nav_metric"] = _finite_or_none(r.harness_nav_metric)
+        rec["phase"] = float(r.phase)
+        rec["collision_kind"] = r.collision_kind
+        if r.collision_info is not None:
+            rec["collision"] = {k: (round(float(v), 4) if isinstance(v, float) and math.isfinite(v) else v)
+                                for k, v in r.collision_info.items()}
     if task.store_trajectory:
         rec["trajectory"] = np.round(r.trajectory[::5], 3).tolist()
     return rec
@@ -487,6 +522,16 @@ def aggregate_trials(trials: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
                 "dynamics": _dynamics_name(groups[key][0]),
             }
         )
+        dyna = [r for r in groups[key] if r.get("protocol") == "dynabarn"]
+        if dyna:
+            harness = [float(r.get("harness_nav_metric") or 0.0) for r in dyna]
+            out[-1].update({
+                "protocol": "dynabarn",
+                "score": "intended: T* = 10 s (20 m at 2 m/s)",
+                "harness_avg_score": float(np.mean(harness)),
+                "collisions_robot": sum(1 for r in dyna if r.get("collision_kind") == "robot"),
+                "collisions_obstacle": sum(1 for r in dyna if r.get("collision_kind") == "obstacle"),
+            })
     return out
 
 
@@ -595,6 +640,13 @@ def render_summary(result: BenchResult, command: str = "") -> str:
         "Cells: success % / avg time of successes (s) / avg score. Aggregation: per world first, then over worlds.",
         "",
     ]
+    if any(a.get("protocol") == "dynabarn" for a in result.aggregates):
+        lines += [
+            "DynaBARN (moving obstacles): the avg score is the intended one (T* = 10 s: 20 m at 2 m/s); the "
+            "harness's run.py scores every success 0.125 (its T* is negative), which `out.txt` carries as it "
+            "writes it.",
+            "",
+        ]
     by_group = {(a["policy"], a["planner"], a["max_v"], a["safety"]): a for a in result.aggregates}
     speeds = sorted({a["max_v"] for a in result.aggregates})
     for planner in cfg.planners:

@@ -36,8 +36,6 @@ EXAMPLES = """
   lics bench --fast --out build/bench/fast                  # generated worlds, 4 of them, 1 trial (a smoke run)
   lics bench --worlds ../shared/barn --split test50 --policy fsmt,dwa --speeds 1.2,1.4,1.6,1.8,2.0 \\
       --trials 3 --workers 2 --out build/bench/reference
-  lics bench --worlds ../shared/barn --policy lics --model models/lics.pt --safety on --speeds 1.4 \\
-      --out build/bench/lics
   lics bench --worlds ../shared/barn --policy lics,fsmt --safety on --dynamics stress \\
       --dynamics-opt latency=0.1 --speeds 1.4,2.0 --out build/bench/lagged     # a heavier robot than gazebo
 """
@@ -78,6 +76,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--limit", type=int, help="run only the first N worlds of the split")
     parser.add_argument("--fast", action="store_true", help="a handful of worlds (4), 1 trial: a smoke benchmark")
     parser.add_argument("--store-trajectories", action="store_true", help="keep trajectories in results.json")
+    parser.add_argument("--phase", type=float, default=None, metavar="SECONDS",
+                        help="DynaBARN: the moving obstacles' animation time at every trial's start (default: drawn "
+                             "from each trial's seed)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--fresh", action="store_true", help="ignore OUT/trials.jsonl: run every trial again")
     from lics.executor import add_executor_arguments
@@ -110,6 +111,8 @@ def command_argv(args: argparse.Namespace) -> List[str]:
         argv.append("--fast")
     if args.store_trajectories:
         argv.append("--store-trajectories")
+    if getattr(args, "phase", None) is not None:
+        argv += ["--phase", repr(args.phase)]
     return argv
 
 
@@ -157,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
             generated_dir=None if args.worlds else os.path.join(args.out, "worlds"),
             store_trajectories=args.store_trajectories,
             dynamics=dynamics_from_args(args),
+            phase=args.phase,
         )
         journal = os.path.join(args.out, "trials.jsonl")
         if args.fresh and os.path.exists(journal):

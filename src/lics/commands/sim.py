@@ -7,6 +7,11 @@ With no arguments it drives the shipped LiCS model (``models/lics.pt``, safety l
 written to ``~/.cache/lics/worlds/seed_SEED/`` (for ``--worlds``). ``--seed`` also seeds the scan noise and
 the execution noise.
 
+A DynaBARN world (``--world 300``..``359``: moving obstacles; ``--worlds ../shared/dynabarn`` for the harness's,
+else ``generate_dynabarn_world(SEED, N)``) runs the harness's DynaBARN protocol; ``--phase SECONDS`` fixes the
+obstacles' animation time at the start (default: drawn from ``--seed``), and the picture shows the robot's and
+the obstacles' paths coloured by time.
+
 Exit status: 0 after a trial (whatever its outcome), 1 when the model faulted (non-finite output: the robot was
 stopped), 2 for bad input (one line naming the option).
 """
@@ -35,10 +40,8 @@ __all__ = ["EXAMPLES", "add_arguments", "parse_options", "run"]
 
 EXAMPLES = """
   lics sim                                                  # shipped LiCS, world 0, 1.4 m/s; prints the PNG path
-  lics sim --worlds ../shared/barn --world 6 --model models/lics.pt --max-v 2.0 --out out.txt
-  lics sim --world 3 --seed 7 --policy fsmt --planner astar --policy-opt fsmt:lookahead=1.5 --png w3.png
-  lics sim --world 3 --dynamics ideal --no-png             # the robot that obeys every command at once
-  lics sim --world 3 --dynamics gazebo --dynamics-opt latency=0.1 --dynamics-opt tau_v=0.25 --no-png
+  lics sim --worlds ../shared/barn --world 6 --policy fsmt --max-v 2.0 --dynamics ideal --png w6.png
+  lics sim --worlds ../shared/dynabarn --world 300 --dynamics-opt latency=0.1 --png w300.png   # moving obstacles
 """
 
 DEFAULT_MAX_V = 1.4
@@ -71,6 +74,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--opt", action="append", default=[], metavar="KEY=VALUE",
                         help="deprecated spelling of --policy-opt KEY=VALUE")
     add_dynamics_arguments(parser)
+    parser.add_argument("--phase", type=float, default=None, metavar="SECONDS",
+                        help="DynaBARN: the moving obstacles' animation time at the start (default: drawn from --seed)")
     parser.add_argument("--png", help="draw the world, reference path and trajectory here (default: the cache)")
     parser.add_argument("--no-png", action="store_true", help="do not draw the trial")
     parser.add_argument("--out", help="append the result line to this out.txt")
@@ -137,8 +142,12 @@ def run(args: argparse.Namespace) -> int:
                 "sim", "%s_world%d_%s_%s_%.1f.png" % ("barn" if args.worlds else "gen%d" % args.seed, args.world,
                                                      policy_name, args.planner, args.max_v))
             check_output_file(png, "--png")
+        from lics.world.dynabarn import DYNABARN_FIRST_INDEX, generate_dynabarn_world
+
         if args.worlds:
             world = load_world(args.worlds, args.world)
+        elif args.world >= DYNABARN_FIRST_INDEX:
+            world = generate_dynabarn_world(args.seed, index=args.world)
         else:
             world, _ = _generated_world(args.seed, args.world)
         policy = make_policy(policy_name, max_v=args.max_v, max_w=args.max_w, **chosen["options"])
@@ -153,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
         dynamics = dynamics_from_args(args)
         cfg = TrialConfig(
             max_v=args.max_v, max_w=args.max_w, seed=args.seed, exec_noise=args.exec_noise, timeout=args.timeout,
-            sim=SimConfig(dynamics=dynamics),
+            sim=SimConfig(dynamics=dynamics, dynabarn_phase=args.phase),
         )
         cfg.check()
     except (WorldError, PolicyError, PlannerError, BarnError, ValueError) as exc:
@@ -188,6 +197,9 @@ def run(args: argparse.Namespace) -> int:
                     "line": line,
                     "trajectory_sha1": _trajectory_sha1(result),
                     "fault": fault,
+                    **({"protocol": "dynabarn", "harness_nav_metric": round(result.harness_nav_metric, 4),
+                        "phase": round(result.phase, 6), "collision_kind": result.collision_kind}
+                       if result.dynabarn else {}),
                 }
             )
         )

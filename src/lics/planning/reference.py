@@ -55,7 +55,8 @@ def reference_path_odom(world: Any, spacing: float = 0.05) -> np.ndarray:
             "planner 'reference' follows the world's reference path, but %s has none (path_N.npy missing); "
             "use --planner astar or straight for this world" % (getattr(world, "name", "no world"),)
         )
-    return densify(pts - np.asarray(BARN_START_WORLD[:2], dtype=np.float64), spacing)
+    spawn = getattr(world, "start", BARN_START_WORLD)  # a DynaBARN world spawns elsewhere (its straight line)
+    return densify(pts - np.asarray(spawn[:2], dtype=np.float64), spacing)
 
 
 @dataclass

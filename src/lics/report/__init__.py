@@ -17,7 +17,13 @@ Tables (markdown, the paper's layout; cells are ``success % / avg time s / avg s
   then mean score over every expert run given (all planners and speeds), each policy's numbers on them in the
   Table II setting (A* at 1.4 m/s; the reference path at that speed when no A* run was given);
 - **Ablation** — every non-expert label (architectures, σ = 0, ...) with the reference path, experts as reference;
-- **Safety** — each (label, planner) that was run with the safety filter on and off, side by side.
+- **Safety** — each (label, planner) that was run with the safety filter on and off, side by side;
+- **DynaBARN** — when the results hold DynaBARN trials (moving obstacles, worlds 300-359): success / collision /
+  timeout / mean time / score (the intended one, T* = 10 s, labelled; the harness's 0.125-per-success beside it)
+  per policy and speed, the collision kinds (the robot moved into the obstacle, or it was hit while standing or
+  backing away), and per speed the (world, trial seed) cases at least one policy survived; plus a picture of one
+  trial re-run from its seed (``dynabarn_trial.png``: robot and obstacle paths coloured by time). These trials
+  stay out of the BARN tables.
 
 Rows, in order: ``lics`` (the shipped chain), ``lics_paper`` (the network alone, the paper's configuration),
 ``lics_paper_safety`` (the network + the paper's safety check, no steering), ``lics_release`` (the authors'
@@ -35,7 +41,7 @@ The package splits by what it produces: :mod:`lics.report.records` (reading resu
 from __future__ import annotations
 
 from lics.report.card import replace_section, write_report
-from lics.report.plots import plot_speed_sweep, rerun_trial, trajectory_grid
+from lics.report.plots import dynabarn_picture, plot_speed_sweep, rerun_trial, trajectory_grid
 from lics.report.records import (
     MARKER_BEGIN,
     MARKER_END,
@@ -52,6 +58,7 @@ from lics.report.tables import (
     TABLES,
     ReportConfig,
     build_report,
+    dynabarn_table,
     hardest_worlds,
     render_markdown,
 )
@@ -67,6 +74,8 @@ __all__ = [
     "TrialRecord",
     "Variant",
     "build_report",
+    "dynabarn_picture",
+    "dynabarn_table",
     "hardest_worlds",
     "load_results",
     "parse_labels",

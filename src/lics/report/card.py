@@ -10,7 +10,7 @@ import time as _time
 from typing import Any, Dict, List, Optional, Sequence
 
 from lics.fileutil import atomic_write_text
-from lics.report.plots import plot_speed_sweep, trajectory_grid
+from lics.report.plots import dynabarn_picture, plot_speed_sweep, trajectory_grid
 from lics.report.records import MARKER_BEGIN, MARKER_END, ReportError, TrialRecord
 from lics.report.tables import TABLES, ReportConfig, build_report, render_markdown
 
@@ -99,11 +99,19 @@ def write_report(
     sweep = plot_speed_sweep(report, os.path.join(out, "speed_sweep.png"))
     if sweep:
         files["speed_sweep"] = sweep
-    if grid is not None:
-        g = trajectory_grid(records, report, os.path.join(out, "trajectories.png"), **grid)
+    static = [r for r in records if r.protocol != "dynabarn"]
+    if grid is not None and static:
+        g = trajectory_grid(static, report, os.path.join(out, "trajectories.png"), **grid)
         if g:
             report["trajectories"] = g
             files["trajectories"] = g["path"]
+    if grid is not None and report.get("dynabarn"):
+        dg = {k: grid[k] for k in ("world_dir", "world_loader") if k in grid}
+        dyna = [r for r in records if r.protocol == "dynabarn"]
+        pic = dynabarn_picture(dyna, os.path.join(out, "dynabarn_trial.png"), **dg)
+        if pic:
+            report["dynabarn"]["picture"] = pic
+            files["dynabarn_trial"] = pic["path"]
     commands = [s["command"] for s in sources if s.get("command")]
     missing = [s["path"] for s in sources if not s.get("command")]
     if missing:
@@ -142,7 +150,7 @@ def write_report(
         target = report["model_card"]["assets"]
         if os.path.abspath(target) != os.path.abspath(out):
             os.makedirs(target, exist_ok=True)
-            for key in ("report", "tables", "speed_sweep", "trajectories"):
+            for key in ("report", "tables", "speed_sweep", "trajectories", "dynabarn_trial"):
                 if key in files:
                     shutil.copyfile(files[key], os.path.join(target, os.path.basename(files[key])))
 

@@ -147,8 +147,15 @@ def rerun_trial(record: TrialRecord, worlds: Optional[str] = None, world_loader:
         from lics.sim.dynamics import resolve_dynamics
         from lics.sim.simulator import SimConfig
 
+        phase = None
+        if record.phase is not None and getattr(world, "moving", ()):
+            from lics.sim.simulator import animation_phase
+
+            drawn = animation_phase(max(0, record.seed), max(o.loop_s for o in world.moving))
+            if abs(drawn - record.phase) > 1e-5:  # the run fixed the phase (lics bench --phase)
+                phase = record.phase
         cfg = TrialConfig(
-            sim=SimConfig(dynamics=resolve_dynamics(record.dynamics_spec or record.dynamics)),
+            sim=SimConfig(dynamics=resolve_dynamics(record.dynamics_spec or record.dynamics), dynabarn_phase=phase),
             max_v=record.max_v,
             max_w=record.max_w,
             seed=max(0, record.seed),
@@ -259,6 +266,45 @@ def trajectory_grid(
         suptitle="Example trajectories: %s plan at %s m/s (trial 0; colour = speed)" % (planner, _fmt_speed(speed)),
     )
     return {"path": path, "planner": planner, "max_v": speed, "panels": info}
+
+
+def dynabarn_picture(
+    records: Sequence[TrialRecord],
+    path: str,
+    label: Optional[str] = None,
+    world_dir: Optional[str] = None,
+    world_loader: Optional[Callable] = None,
+) -> Optional[Dict[str, Any]]:
+    """One DynaBARN trial re-run from its seed and drawn with the obstacles' paths coloured by time
+    (:func:`lics.sim.render.draw_moving_trial`).
+
+    The trial: of ``label`` (default: the first of ``lics``, ``fsmt``, ``dwa`` that ran, else any), the first
+    success at the highest speed (lowest world, then trial), else its first trial there.
+
+    Returns:
+        ``{"path", "label", "world_idx", "trial", "seed", "max_v", "outcome", "recorded_outcome", "reproduced"}``
+        or None when there is no DynaBARN trial.
+    """
+    from lics.sim.render import render_trial_png
+
+    dyna = [r for r in records if r.protocol == "dynabarn"]
+    if not dyna:
+        return None
+    labels = [x for x in ("lics", "fsmt", "dwa") if any(r.label == x for r in dyna)] or sorted({r.label for r in dyna})
+    lab = label if label is not None else labels[0]
+    cand = [r for r in dyna if r.label == lab]
+    if not cand:
+        return None
+    top = max(r.max_v for r in cand)
+    cand = sorted((r for r in cand if r.max_v == top), key=lambda r: (not r.success, r.world_idx, r.trial))
+    rec = cand[0]
+    world, res = rerun_trial(rec, world_dir, world_loader)
+    reproduced = res.outcome == rec.outcome and abs(res.time - rec.time) < 0.06
+    title = "%s · world %d · trial %d · %s m/s · %s plan%s" % (
+        lab, rec.world_idx, rec.trial, _fmt_speed(top), rec.planner, "" if reproduced else " (re-run differs)")
+    render_trial_png(world, res, path, title=title)
+    return {"path": path, "label": lab, "world_idx": rec.world_idx, "trial": rec.trial, "seed": rec.seed,
+            "max_v": top, "outcome": res.outcome, "recorded_outcome": rec.outcome, "reproduced": bool(reproduced)}
 
 
 def _world_folder(rec: TrialRecord) -> Optional[str]:

@@ -61,6 +61,13 @@ class TrialRecord:
         collision_point: ``(2,)`` world-frame contact point, or None.
         dynamics: the name of the robot dynamics the trial ran under (:mod:`lics.sim.dynamics`; ``ideal`` for
             results written before the simulator had dynamics); ``dynamics_spec`` its values as recorded.
+        protocol: ``"barn"``, or ``"dynabarn"`` for a trial of the DynaBARN protocol (moving obstacles; its
+            ``nav_metric`` is the intended score, T* = 10 s).
+        harness_nav_metric: a DynaBARN trial's score as the harness's run.py computes it (0.125 per success).
+        phase: a DynaBARN trial's animation time at its start, s.
+        collision_kind: a DynaBARN collision's kind: ``"robot"`` (it moved into the obstacle) or ``"obstacle"``
+            (hit while standing, turning away or backing off).
+        collision_moving: whether that collision was with a moving obstacle (False: a wall), None if unknown.
     """
 
     label: str
@@ -90,6 +97,11 @@ class TrialRecord:
     collision_point: Optional[np.ndarray] = None
     dynamics: str = "ideal"
     dynamics_spec: Optional[Dict[str, Any]] = None
+    protocol: str = "barn"
+    harness_nav_metric: Optional[float] = None
+    phase: Optional[float] = None
+    collision_kind: Optional[str] = None
+    collision_moving: Optional[bool] = None
 
     @property
     def outcome(self) -> str:
@@ -257,7 +269,27 @@ def record_from_dict(d: Dict[str, Any], defaults: Optional[Dict[str, Any]] = Non
         collision_point=None if d.get("collision_point") is None else np.asarray(d["collision_point"], dtype=float),
         dynamics=_dynamics_name(_get(d, "dynamics", defaults)),
         dynamics_spec=_get(d, "dynamics", defaults) if isinstance(_get(d, "dynamics", defaults), dict) else None,
+        **_dynabarn_fields(d, where),
     )
+
+
+def _dynabarn_fields(d: Dict[str, Any], where: str) -> Dict[str, Any]:
+    """The DynaBARN fields of a trial dict (none for a BARN trial)."""
+    if d.get("protocol") != "dynabarn":
+        return {}
+    hn = d.get("harness_nav_metric")
+    ph = d.get("phase")
+    coll = d.get("collision") if isinstance(d.get("collision"), dict) else {}
+    kind = d.get("collision_kind")
+    if kind is not None and kind not in ("robot", "obstacle"):
+        raise ReportError("%s: collision_kind %r is neither 'robot' nor 'obstacle'" % (where, kind))
+    return {
+        "protocol": "dynabarn",
+        "harness_nav_metric": None if hn is None else _as_float(hn, where + " harness_nav_metric"),
+        "phase": None if ph is None else _as_float(ph, where + " phase"),
+        "collision_kind": kind,
+        "collision_moving": None if coll.get("moving") is None else bool(coll["moving"]),
+    }
 
 
 def _dynamics_name(d: Any) -> str:

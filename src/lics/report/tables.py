@@ -175,6 +175,9 @@ def build_report(
     if len(dynamics) > 1:
         raise ReportError("the results mix robot dynamics (%s): report one at a time (lics report --dynamics NAME)"
                           % ", ".join(dynamics))
+    every = list(records)
+    dyna_records = [r for r in every if r.protocol == "dynabarn"]
+    records = [r for r in every if r.protocol != "dynabarn"]  # the BARN tables: the static worlds' trials
     groups = _group(records)
     aggregates = {v.key(): dict(_metrics(rs), **v.__dict__) for v, rs in sorted(groups.items())}
     all_labels = sorted({v.label for v in groups})
@@ -282,7 +285,7 @@ def build_report(
                     }
                 )
     safety = {"rows": safety_rows, "speeds": sorted({float(k) for r in safety_rows for k in r["cells"]})}
-    return {
+    out = {
         "config": {
             "policies": list(cfg.policies),
             "experts": list(cfg.experts),
@@ -296,8 +299,8 @@ def build_report(
         "sources": list(sources or []),
         "dynamics": dynamics[0],
         "dynamics_spec": next((r.dynamics_spec for r in records if r.dynamics_spec), None),
-        "labels": all_labels,
-        "n_trials": len(records),
+        "labels": sorted({r.label for r in every}),
+        "n_trials": len(every),
         "aggregates": aggregates,
         "table1": table1,
         "straight": straight,
@@ -306,6 +309,79 @@ def build_report(
         "ablation": ablation,
         "safety": safety if safety_rows else None,
         "human": {"label": HUMAN_LABEL, "present": HUMAN_LABEL in all_labels, "note": HUMAN_NOTE},
+    }
+    if dyna_records:  # only then: a BARN report keeps its keys
+        out["dynabarn"] = dynabarn_table(dyna_records, cfg)
+    return out
+
+
+DYNABARN_SCORE_NOTE = (
+    "score = the intended one, 1[success] · T* / clip(T, 2T*, 8T*) with T* = 10 s (20 m at 2 m/s); the harness's "
+    "run.py scores every success 0.125 (its path length is -31 m: it mixes the relative goal with the absolute "
+    "spawn), shown as the harness score and written so in out.txt"
+)
+DYNABARN_KIND_NOTE = (
+    "collision kind: robot = the robot's contact point moved toward the obstacle faster than 0.05 m/s at contact "
+    "(it drove into it); obstacle = it stood, turned away or backed off and an obstacle drove into it"
+)
+
+
+def dynabarn_table(records: Sequence[TrialRecord], config: Optional[ReportConfig] = None) -> Dict[str, Any]:
+    """The DynaBARN section of the report: per (label, planner, speed, safety) success / collision / timeout /
+    mean time / intended and harness score, the collision kinds, and per speed how many (world, trial seed)
+    cases at least one policy survived (reached the goal): the upper bound of what choosing a policy per case
+    could reach.
+
+    Returns:
+        ``{"score", "collision_kind", "speeds", "rows": [metrics + label, planner, max_v, safety,
+        harness_avg_score, collisions, collisions_robot, collisions_obstacle, collisions_wall], "survived":
+        {speed: {"cases", "survived", "survived_pct", "labels"}}}``.
+    """
+    cfg = (config or ReportConfig()).check()
+    groups = _group(records)
+    order = _ordered_labels({v.label for v in groups}, cfg.policies)
+    rows = []
+    for v in sorted(groups, key=lambda v: (order.index(v.label), v.planner, v.max_v, v.safety)):
+        rs = groups[v]
+        by_world: Dict[int, List[float]] = {}
+        for r in rs:
+            by_world.setdefault(r.world_idx, []).append(float(r.harness_nav_metric or 0.0) if r.success else 0.0)
+        coll = [r for r in rs if r.collided]
+        rows.append(dict(
+            _metrics(rs),
+            label=v.label,
+            planner=v.planner,
+            max_v=v.max_v,
+            safety=v.safety,
+            harness_avg_score=_r(float(np.mean([np.mean(x) for x in by_world.values()])), 4),
+            collisions=len(coll),
+            collisions_robot=sum(1 for r in coll if r.collision_kind == "robot"),
+            collisions_obstacle=sum(1 for r in coll if r.collision_kind == "obstacle"),
+            collisions_wall=sum(1 for r in coll if r.collision_moving is False),
+        ))
+    survived: Dict[str, Dict[str, Any]] = {}
+    for sp in sorted({v.max_v for v in groups}):
+        cases: Dict[Tuple[int, int], bool] = {}
+        labels = set()
+        for r in records:
+            if round(r.max_v, _SPEED_DECIMALS) != sp:
+                continue
+            labels.add(r.label)
+            key = (r.world_idx, r.seed if r.seed >= 0 else r.trial)
+            cases[key] = cases.get(key, False) or bool(r.success)
+        n_ok = sum(cases.values())
+        survived[_fmt_speed(sp)] = {
+            "cases": len(cases),
+            "survived": int(n_ok),
+            "survived_pct": _r(100.0 * n_ok / len(cases), 2) if cases else None,
+            "labels": _ordered_labels(labels, cfg.policies),
+        }
+    return {
+        "score": DYNABARN_SCORE_NOTE,
+        "collision_kind": DYNABARN_KIND_NOTE,
+        "speeds": sorted({v.max_v for v in groups}),
+        "rows": rows,
+        "survived": survived,
     }
 
 
@@ -381,6 +457,46 @@ ROW_NOTES = {
     "lics_paper_safety": "network + the paper's safety check, no steering",
     "lics_release": "the authors' released weights, their run-time rules",
 }
+
+
+def _dynabarn_md(db: Dict[str, Any], safety_main: bool) -> List[str]:
+    n = max((r["n_worlds"] for r in db["rows"]), default=0)
+    out = [
+        "#### DynaBARN — moving obstacles (the harness's worlds 300–359, its protocol), %d world%s"
+        % (n, "" if n == 1 else "s"),
+        "",
+    ]
+    header = ["policy", "plan", "max speed", "success %", "collision %", "timeout %", "mean time (s)",
+              "score (intended, T* = 10 s)", "harness score", "collisions: robot moved in / hit by obstacle",
+              "worlds / trials"]
+    rows = [
+        [
+            r["label"] + (" +safety" if r["safety"] else ""),
+            r["planner"],
+            "%s m/s" % _fmt_speed(r["max_v"]),
+            _num(r["success_pct"], "%.2f"),
+            _num(r["collision_pct"], "%.2f"),
+            _num(r["timeout_pct"], "%.2f"),
+            _num(r["avg_time_s"], "%.2f"),
+            _num(r["avg_score"], "%.4f"),
+            _num(r["harness_avg_score"], "%.4f"),
+            "%d / %d%s" % (r["collisions_robot"], r["collisions_obstacle"],
+                           " (%d with a wall)" % r["collisions_wall"] if r["collisions_wall"] else ""),
+            "%d / %d" % (r["n_worlds"], r["n_trials"]),
+        ]
+        for r in db["rows"]
+    ]
+    out += [_md_table(header, rows, ["l", "l"] + ["r"] * (len(header) - 2)), ""]
+    out += ["Mean time: of the successes. " + db["score"][0].upper() + db["score"][1:] + ". "
+            + db["collision_kind"][0].upper() + db["collision_kind"][1:] + ".", ""]
+    surv = db.get("survived") or {}
+    if surv:
+        out += ["Trials any policy survived (a (world, trial seed) case counts when at least one policy reached the "
+                "goal in it: the upper bound of what picking the best policy per case could reach):", ""]
+        srows = [["%s m/s" % k, "%d / %d" % (v["survived"], v["cases"]), _num(v["survived_pct"], "%.2f"),
+                  ", ".join(v["labels"])] for k, v in surv.items()]
+        out += [_md_table(["max speed", "survived / cases", "%", "policies"], srows, ["l", "r", "r", "l"]), ""]
+    return out
 
 
 def render_markdown(
@@ -505,6 +621,9 @@ def render_markdown(
         header = ["policy · plan", "safety"] + ["%s m/s" % _fmt_speed(s) for s in speeds]
         out += [_md_table(header, rows, ["l", "l"] + ["r"] * len(speeds)), ""]
         out += ["Cells: success % / avg time (s) / avg score.", ""]
+    db = report.get("dynabarn")
+    if db:
+        out += _dynabarn_md(db, sm)
     if commands:
         out += ["Produced by:", "", "```bash"] + list(commands) + ["```", ""]
     dyn = report.get("dynamics")

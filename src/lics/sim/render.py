@@ -5,6 +5,11 @@ world x pointing down (which keeps the robot's left at the top, i.e. the picture
 
 :func:`render_trial_png` draws one trial; :func:`render_grid_png` draws several (same world for several
 policies, or several worlds for one policy) in a grid of panels sharing one speed colour bar.
+
+A world with moving obstacles (DynaBARN) is drawn by :func:`draw_moving_trial` instead (``render_trial_png``
+switches to it): the 20 m field turned half a turn so the robot again drives left to right (the picture is not
+mirrored), the robot's path and every obstacle's path during the trial coloured by the trial's time, the
+obstacles where they were at the start (faint) and at the end (outlined), and the contact point of a collision.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import numpy as np
 from lics.types import Path
 from lics.world import BARN_GOAL_WORLD, BARN_START_WORLD, World
 
-__all__ = ["RenderError", "TrialPanel", "draw_trial", "render_grid_png", "render_trial_png"]
+__all__ = ["RenderError", "TrialPanel", "draw_moving_trial", "draw_trial", "render_grid_png", "render_trial_png"]
 
 _OUTCOME_COLOUR = {"success": "#1a9850", "collision": "#d73027", "timeout": "#f46d43", "stop": "#777777"}
 
@@ -212,6 +217,125 @@ def draw_trial(
     return lc
 
 
+def _times(result: Any, n: int) -> np.ndarray:
+    """``(n,)`` simulated time of each trajectory row, s (one row per control step from t = 0)."""
+    dt = float(getattr(result, "control_dt", 0.05) or 0.05)
+    return np.arange(n, dtype=np.float64) * dt
+
+
+def draw_moving_trial(ax, world: World, result: Any = None, title: Optional[str] = None, phase: float = 0.0):
+    """Draws one trial in a world with moving obstacles, paths coloured by the trial's time.
+
+    The horizontal axis is world x decreasing, the vertical one world y decreasing (a half turn, not a mirror):
+    the DynaBARN robot, spawned at x = 11 facing -x, drives left to right.
+
+    Args:
+        ax: the axes.
+        world: the world (its walls and ``moving`` obstacles).
+        result: a :class:`lics.barn.TrialResult` (trajectory, ``phase``, ``control_dt``, outcome) or None: then
+            the obstacles' paths over ``phase`` .. ``phase`` + 20 s are drawn.
+        title: first title line (default: the world name).
+        phase: the animation time at the trial's start when ``result`` is None, s.
+
+    Returns:
+        The robot path's ``LineCollection`` (for a time colour bar), or the obstacles' when there is no result.
+    """
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
+    from matplotlib.patches import Circle
+
+    from lics.sim.simulator import JACKAL_LENGTH, JACKAL_WIDTH
+    from lics.world import dynabarn
+
+    ax.set_facecolor("#f7f7f2")
+    for x0, y0, x1, y1 in world.walls:
+        ax.plot([x0, x1], [y0, y1], color="#2b4570", lw=3.0, zorder=2, solid_capstyle="butt")
+    for cx, cy in world.cylinders:
+        ax.add_patch(Circle((cx, cy), world.radius, facecolor="#555555", edgecolor="#222222", lw=0.5, zorder=2))
+    traj = np.zeros((0, 3)) if result is None else np.asarray(result.trajectory, dtype=np.float64).reshape(-1, 3)
+    if result is not None:
+        phase = float(getattr(result, "phase", 0.0))
+    times = _times(result, traj.shape[0]) if traj.shape[0] > 1 else np.arange(0.0, 20.0 + 1e-9, 0.05)
+    t_end = float(times[-1]) if times.size else 0.0
+    norm = Normalize(0.0, max(t_end, 1e-3))
+    cmap = "viridis"
+    obs_lc = None
+    for o in world.moving:
+        pts = np.array([o.position(phase + t) for t in times], dtype=np.float64)
+        if pts.shape[0] > 1:
+            seg = np.stack([pts[:-1], pts[1:]], axis=1)
+            mid = 0.5 * (times[:-1] + times[1:])
+            jump = np.hypot(*(pts[1:] - pts[:-1]).T) > 1.0  # the loop's wrap: the obstacle jumps back
+            obs_lc = LineCollection(seg[~jump], cmap=cmap, norm=norm, lw=1.6, zorder=3, alpha=0.85)
+            obs_lc.set_array(mid[~jump])
+            ax.add_collection(obs_lc)
+        ax.add_patch(Circle(tuple(pts[0]), o.radius, facecolor="#bbbbbb", edgecolor="none", alpha=0.35, zorder=2))
+        end_col = "#d73027" if result is not None and getattr(result, "collided", False) else "#444444"
+        ax.add_patch(Circle(tuple(pts[-1]), o.radius, facecolor="none", edgecolor=end_col, lw=1.2, zorder=4))
+    sx, sy, _ = dynabarn.START_WORLD
+    gx, gy = dynabarn.GOAL_WORLD
+    ax.add_patch(Circle((gx, gy), dynabarn.GOAL_RADIUS, facecolor="#1a9850", alpha=0.12, edgecolor="#1a9850",
+                        ls=":", zorder=1))
+    ax.plot([gx], [gy], marker="*", ms=16, color="#1a9850", mec="k", mew=0.6, zorder=6, ls="none",
+            label="goal (1 m)")
+    ax.plot([sx], [sy], marker="o", ms=8, color="white", mec="k", zorder=6, ls="none", label="start")
+    lc = None
+    if traj.shape[0] > 1:
+        seg = np.stack([traj[:-1, :2], traj[1:, :2]], axis=1)
+        ax.plot(traj[:, 0], traj[:, 1], color="k", lw=4.6, zorder=4.5, solid_capstyle="round")
+        lc = LineCollection(seg, cmap=cmap, norm=norm, lw=3.0, zorder=5, capstyle="round")
+        lc.set_array(0.5 * (times[:-1] + times[1:]))
+        ax.add_collection(lc)
+    if traj.shape[0]:
+        outcome = getattr(result, "outcome", "stop")
+        col = _OUTCOME_COLOUR.get(outcome, "#777777")
+        x, y, yaw = traj[-1]
+        c, s = math.cos(yaw), math.sin(yaw)
+        from matplotlib.patches import Polygon
+
+        corners = np.array([[JACKAL_LENGTH / 2, JACKAL_WIDTH / 2], [JACKAL_LENGTH / 2, -JACKAL_WIDTH / 2],
+                            [-JACKAL_LENGTH / 2, -JACKAL_WIDTH / 2], [-JACKAL_LENGTH / 2, JACKAL_WIDTH / 2]])
+        wx = x + c * corners[:, 0] - s * corners[:, 1]
+        wy = y + s * corners[:, 0] + c * corners[:, 1]
+        ax.add_patch(Polygon(np.stack([wx, wy], axis=1), closed=True, facecolor=col, alpha=0.5, edgecolor=col,
+                             lw=1.5, zorder=6))
+    cp = None if result is None else getattr(result, "collision_point", None)
+    if cp is not None:
+        ax.plot([cp[0]], [cp[1]], marker="X", ms=14, color="#d73027", mec="k", mew=0.8, zorder=7, ls="none",
+                label="collision")
+    ax.set_aspect("equal")
+    ax.set_xlim(12.5, -10.8)  # x decreasing and y decreasing: a half turn of the world frame
+    ax.set_ylim(10.8, -10.8)
+    ax.grid(True, color="#dddddd", lw=0.5, zorder=0)
+    ax.set_xlabel("world x [m]  (driving direction →)")
+    ax.set_ylabel("world y [m]")
+    head = title or world.name
+    if result is None:
+        ax.set_title("%s — obstacles from animation time %.2f s" % (head, phase), fontsize=12)
+    else:
+        outcome = getattr(result, "outcome", "?")
+        extra = ""
+        kind = getattr(result, "collision_kind", None)
+        if kind:
+            extra = "  (%s)" % ("robot moved into the obstacle" if kind == "robot" else "hit by the obstacle")
+        ax.set_title(
+            "%s\n%s%s   T = %.2f s   score = %.4f (intended, T* = 10 s; harness %.4f)   phase %.2f s"
+            % (head, outcome.upper(), extra, result.time, result.nav_metric,
+               float(getattr(result, "harness_nav_metric", float("nan"))), phase),
+            color=_OUTCOME_COLOUR.get(outcome, "k"), fontsize=11,
+        )
+    if world.moving:  # legend entries for the obstacles (their patches are not labelled one by one)
+        from matplotlib.lines import Line2D
+
+        ax.add_line(Line2D([], [], color="#bbbbbb", marker="o", ls="none", ms=10, alpha=0.6,
+                           label="obstacle at the start"))
+        ax.add_line(Line2D([], [], color="#444444", marker="o", mfc="none", ls="none", ms=10,
+                           label="obstacle at the end"))
+        ax.add_line(Line2D([], [], color="#21918c", lw=1.6, label="obstacle paths (colour = time)"))
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=6, fontsize=9, frameon=False)
+    return lc if lc is not None else obs_lc
+
+
 def _save(fig, path: Union[str, os.PathLike], dpi: int) -> str:
     """Writes ``fig`` as a PNG atomically (temp file + rename)."""
     out = os.fspath(path)
@@ -237,7 +361,8 @@ def render_trial_png(
     title: Optional[str] = None,
     dpi: int = 150,
 ) -> str:
-    """Draws one trial and writes it as a PNG (atomically).
+    """Draws one trial and writes it as a PNG (atomically); a world with moving obstacles is drawn by
+    :func:`draw_moving_trial` (paths coloured by time, ``plan`` not drawn).
 
     Args:
         world: the world of the trial.
@@ -256,12 +381,16 @@ def render_trial_png(
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(13.0, 5.6))
+    moving = bool(getattr(world, "moving", ()))
+    fig, ax = plt.subplots(figsize=(10.0, 9.6) if moving else (13.0, 5.6))
     try:
-        lc = draw_trial(ax, world, result, plan=plan, title=title)
+        if moving:
+            lc = draw_moving_trial(ax, world, result, title=title)
+        else:
+            lc = draw_trial(ax, world, result, plan=plan, title=title)
         if lc is not None:
-            cb = fig.colorbar(lc, ax=ax, pad=0.01, fraction=0.03)
-            cb.set_label("speed [m/s]")
+            cb = fig.colorbar(lc, ax=ax, pad=0.01, fraction=0.03 if not moving else 0.045)
+            cb.set_label("time since the trial's start [s]" if moving else "speed [m/s]")
         fig.tight_layout()
         return _save(fig, path, dpi)
     except OSError as exc:

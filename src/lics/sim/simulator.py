@@ -1,4 +1,4 @@
-"""The simulator: a Jackal rectangle with unicycle kinematics and a planar LiDAR in a static BARN world.
+"""The simulator: a Jackal rectangle with unicycle kinematics and a planar LiDAR in a BARN or DynaBARN world.
 
 The robot's dynamics (:mod:`lics.sim.dynamics`, ``SimConfig.dynamics``): a command takes effect ``latency``
 after :meth:`Simulator.step` receives it (the switch is resolved inside the step, at its exact time), the
@@ -15,25 +15,96 @@ No-return beams: a beam that hits nothing within ``range_max`` reads ``inf`` (as
 BARN Gazebo plugin report it); set ``SimConfig.report_inf=False`` to get ``range_max`` instead. Consumers must
 handle both (:func:`lics.geometry.clean_ranges` does). Obstacles closer than ``range_min`` to the laser are not
 seen (the ray starts at ``range_min``, as in Gazebo); a robot that close to a cylinder has collided anyway.
+
+Moving obstacles (``World.moving``, the DynaBARN worlds): each obstacle is where Gazebo's ``PoseAnimation`` puts
+it at the *animation time* ``phase + time`` (:attr:`Simulator.animation_time`; the animation starts when the
+world loads, not when the trial starts, so a reset draws the ``phase`` from the seed, uniform in
+``[0, longest loop)``, unless ``SimConfig.dynabarn_phase`` fixes it). A scan sees the obstacles where they were
+when it was taken (``scan_latency`` ago under such dynamics); the footprint is checked against them at every
+physics sub-step, the sub-steps bounding the *relative* motion of robot and obstacles, so an obstacle that
+drives into a standing robot is a collision too. :attr:`Simulator.collision_kind` says who moved into whom:
+``"robot"`` when the footprint's contact point was moving toward the obstacle faster than
+:data:`APPROACH_SPEED_MIN`, ``"obstacle"`` otherwise (the robot stood, turned away or backed off and was hit).
+Worlds without moving obstacles run exactly the arithmetic of a static world: their results are unchanged.
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
-from typing import List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
 from lics.sim.dynamics import Dynamics
-from lics.sim.kernels import add_range_noise, cast_rays, footprint_hit, integrate
+from lics.sim.kernels import (
+    add_range_noise,
+    cast_moving,
+    cast_rays,
+    footprint_hit,
+    footprint_hit_moving,
+    integrate,
+    integrate_moving,
+    moving_positions,
+)
 from lics.types import Action, Pose2D, Scan, ScanSpec, wrap_angle
 from lics.world import BARN_START_WORLD, World
+from lics.world.moving import pack_moving
 
-__all__ = ["JACKAL_LENGTH", "JACKAL_WIDTH", "SimConfig", "SimError", "Simulator"]
+__all__ = [
+    "APPROACH_SPEED_MIN",
+    "COLLISION_KINDS",
+    "JACKAL_LENGTH",
+    "JACKAL_WIDTH",
+    "SimConfig",
+    "SimError",
+    "Simulator",
+    "animation_phase",
+]
 
 JACKAL_LENGTH = 0.508  # m, bumper to bumper
 JACKAL_WIDTH = 0.430  # m, wheels included
+APPROACH_SPEED_MIN = 0.05
+"""m/s: a collision is the robot's (``"robot"``) when its contact point moved toward the obstacle faster than
+this; otherwise the obstacle hit the robot (``"obstacle"``)."""
+COLLISION_KINDS = ("robot", "obstacle")
+_PHASE_STREAM = 0x44594E41  # "DYNA": the phase's own random stream, apart from the scan noise
+
+
+_PACKS: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
+
+
+def _pack(moving: Tuple[Any, ...]) -> Tuple[Any, np.ndarray]:
+    speeds = np.array([o.max_speed() for o in moving], dtype=np.float64)
+    return pack_moving(moving), speeds
+
+
+def _packed(world: World) -> Tuple[Any, np.ndarray]:
+    """The world's moving obstacles packed for the kernels and their speed bounds ``(m,)``, once per world object
+    (bounding the speeds costs more than a short trial's set-up should)."""
+    if not world.moving:
+        return _pack(())
+    try:
+        hit = _PACKS.get(world)
+    except TypeError:  # not weak-referenceable: pack every time
+        return _pack(world.moving)
+    if hit is None or hit[0] is not world.moving:
+        hit = (world.moving, _pack(world.moving))
+        _PACKS[world] = hit
+    return hit[1]
+
+
+def animation_phase(seed: int, longest_loop: float) -> float:
+    """The animation time at a trial's start drawn from ``seed``: uniform in ``[0, longest_loop)`` s.
+
+    Its own generator (seeded by ``seed`` and a fixed stream number), so drawing it leaves the scan-noise and
+    odometry streams of the same seed untouched. 0 when ``longest_loop`` is 0 (no moving obstacles).
+    """
+    if not (longest_loop > 0):
+        return 0.0
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, _PHASE_STREAM])
+    return float(rng.uniform(0.0, float(longest_loop)))
 
 
 class SimError(ValueError):
@@ -57,6 +128,8 @@ class SimConfig:
         odom_noise_w: σ of the relative error of the odometry's rotation per step (0 = exact).
         dynamics: latency, lags, turn gain, scan age and ground-bound accelerations
             (:class:`lics.sim.dynamics.Dynamics`; default ``ideal``: none).
+        dynabarn_phase: the animation time of the moving obstacles at a reset, s; None (default) draws it from
+            the seed (:func:`animation_phase`). No effect in a world without moving obstacles.
     """
 
     length: float = JACKAL_LENGTH
@@ -73,6 +146,7 @@ class SimConfig:
     odom_noise_v: float = 0.0
     odom_noise_w: float = 0.0
     dynamics: Dynamics = field(default_factory=Dynamics)
+    dynabarn_phase: Optional[float] = None
 
     def check(self) -> None:
         """Raises :class:`SimError` naming the first inconsistent value."""
@@ -91,6 +165,9 @@ class SimConfig:
             self.dynamics.check()
         except ValueError as exc:
             raise SimError("SimConfig.dynamics: %s" % exc) from None
+        ph = self.dynabarn_phase
+        if ph is not None and not (isinstance(ph, (int, float)) and math.isfinite(ph) and ph >= 0):
+            raise SimError("SimConfig.dynabarn_phase=%r must be None or an animation time >= 0 s" % (ph,))
         s = self.scan
         if s.beams < 1:
             raise SimError("SimConfig.scan.beams=%r must be >= 1" % (s.beams,))
@@ -103,12 +180,26 @@ class SimConfig:
 
 
 class Simulator:
-    """A Jackal in a static world: ``reset``, then alternate ``step`` (commands) and ``scan`` / ``odometry``.
+    """A Jackal in a world: ``reset``, then alternate ``step`` (commands) and ``scan`` / ``odometry``.
 
     Args:
-        world: the obstacles (world frame).
+        world: the obstacles (world frame), static ones and the moving ones of ``world.moving``.
         config: simulator parameters (checked here).
-        seed: seed of the noise generator (scan noise and odometry drift).
+        seed: seed of the noise generator (scan noise and odometry drift) and of the obstacles' phase.
+
+    Attributes:
+        time: simulated time since the reset, s.
+        phase: the moving obstacles' animation time at the reset, s (0 without moving obstacles).
+        collided: the footprint has touched an obstacle (the robot then stays where it touched).
+        collision_point: ``(2,)`` world-frame contact point, or None.
+        collision_index: the obstacle touched: static cylinders ``0..n-1``, walls ``n..n+m-1``, moving obstacles
+            ``n+m+j``; -1 without a collision.
+        collision_kind: ``"robot"`` (the robot moved into the obstacle; always for a static one) or
+            ``"obstacle"`` (a moving obstacle hit it while it stood, turned away or backed off); None.
+        collision_info: ``{"kind", "moving", "obstacle", "robot_v", "robot_w", "robot_toward",
+            "obstacle_toward", "animation_time"}``: the robot's ``(v, w)`` in the colliding sub-step, the approach
+            speeds (m/s) of its contact point and of the obstacle along the contact normal, the obstacle's index
+            (among the moving ones when ``moving``); the velocities are nan in a world without moving obstacles.
     """
 
     def __init__(self, world: World, config: Optional[SimConfig] = None, seed: int = 0) -> None:
@@ -138,8 +229,17 @@ class Simulator:
         self._history: List[Tuple[float, float, float, float]] = []
         self._hl = 0.5 * self.config.length
         self._hw = 0.5 * self.config.width
-        self._contact = np.zeros(2)
+        self._contact = np.zeros(5)  # point (2), robot (v, w) before contact, animation time of contact
         self._state = np.zeros(7)
+        self._moving, self._speeds = _packed(world)
+        self._active = np.zeros(self._moving.count, dtype=np.int64)
+        self._n_static = self._cyl.shape[0] + self._walls.shape[0]
+        self._mpos = np.zeros((self._moving.count, 2))
+        self._mpos_scan = np.zeros((self._moving.count, 2))
+        self._longest_loop = float(self._moving.loop_s.max()) if self._moving.count else 0.0
+        self._seed = int(seed)
+        self._last_noise: Optional[np.ndarray] = None
+        self.phase = 0.0
         self._rng = np.random.default_rng(seed)
         self._origin = (0.0, 0.0)
         self._odom = Pose2D()
@@ -148,17 +248,37 @@ class Simulator:
         self.collided = False
         self.collision_point: Optional[np.ndarray] = None
         self.collision_index = -1
-        self.reset(Pose2D(*BARN_START_WORLD))
+        self.collision_kind: Optional[str] = None
+        self.collision_info: Optional[Dict[str, Any]] = None
+        self.reset(Pose2D(*getattr(world, "start", BARN_START_WORLD)))  # a DynaBARN world has its own spawn
 
     # ------------------------------------------------------------------------------------------------
-    def reset(self, pose_world: Pose2D, seed: Optional[int] = None) -> bool:
+    def reset(self, pose_world: Pose2D, seed: Optional[int] = None, phase: Optional[float] = None) -> bool:
         """Places the robot at rest at ``pose_world`` and makes it the odom origin; clears time and collision.
+
+        Args:
+            pose_world: the spawn pose, world frame.
+            seed: a new seed for the noise (and, without a ``phase``, for the obstacles' phase); None keeps the
+                current generator and seed.
+            phase: the moving obstacles' animation time at this reset, s; ``SimConfig.dynabarn_phase`` wins
+                over it, and without either it is drawn from the seed (:func:`animation_phase`).
 
         Returns:
             True when the footprint already overlaps an obstacle there (the state is then collided).
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
+            self._seed = int(seed)
+        if phase is not None and not (math.isfinite(phase) and phase >= 0):
+            raise SimError("reset phase=%r must be an animation time >= 0 s" % (phase,))
+        if self._moving.count == 0:
+            self.phase = 0.0
+        elif self.config.dynabarn_phase is not None:
+            self.phase = float(self.config.dynabarn_phase)
+        elif phase is not None:
+            self.phase = float(phase)
+        else:
+            self.phase = animation_phase(self._seed, self._longest_loop)
         if not all(math.isfinite(v) for v in (pose_world.x, pose_world.y, pose_world.yaw)):
             raise SimError("reset pose %s is not finite" % (pose_world,))
         self._state[:] = (pose_world.x, pose_world.y, wrap_angle(pose_world.yaw), 0.0, 0.0, 0.0, 0.0)
@@ -171,10 +291,20 @@ class Simulator:
         self.collided = False
         self.collision_point = None
         self.collision_index = -1
-        hit = footprint_hit(
-            self._state[0], self._state[1], self._state[2], self._hl, self._hw,
-            self._cyl, self._radius, self._walls, self._contact,
-        )  # fmt: skip
+        self.collision_kind = None
+        self.collision_info = None
+        if self._moving.count:
+            self._contact[2:5] = (0.0, 0.0, self.phase)
+            self._update_positions(self.phase, self._mpos)
+            hit = footprint_hit_moving(
+                self._state[0], self._state[1], self._state[2], self._hl, self._hw,
+                self._cyl, self._radius, self._walls, self._mpos, self._moving.radii, self._contact,
+            )  # fmt: skip
+        else:
+            hit = footprint_hit(
+                self._state[0], self._state[1], self._state[2], self._hl, self._hw,
+                self._cyl, self._radius, self._walls, self._contact,
+            )  # fmt: skip
         if hit >= 0:
             self._mark_collision(hit)
         return self.collided
@@ -182,7 +312,88 @@ class Simulator:
     def _mark_collision(self, hit: int) -> None:
         self.collided = True
         self.collision_index = int(hit)
-        self.collision_point = self._contact.copy()
+        self.collision_point = self._contact[:2].copy()
+        self._classify_collision(hit)
+
+    def _classify_collision(self, hit: int) -> None:
+        """Who moved into whom: the approach speeds of the robot's contact point and of the obstacle along the
+        contact normal (from the contact point toward the obstacle)."""
+        s = self._state
+        px, py = float(self._contact[0]), float(self._contact[1])
+        cx, cy, yaw = float(s[0]), float(s[1]), float(s[2])
+        moving = hit >= self._n_static
+        n_cyl = self._cyl.shape[0]
+        if moving:
+            j = hit - self._n_static
+            v, w, t_hit = float(self._contact[2]), float(self._contact[3]), float(self._contact[4])
+            ox, oy = float(self._mpos[j, 0]), float(self._mpos[j, 1])
+        else:
+            if self._moving.count:
+                v, w, t_hit = float(self._contact[2]), float(self._contact[3]), float(self._contact[4])
+            else:  # a static world's kernel does not report the velocities at contact: only the kind is known
+                v, w, t_hit = math.nan, math.nan, self.time
+            if hit < n_cyl:
+                ox, oy = float(self._cyl[hit, 0]), float(self._cyl[hit, 1])
+            else:  # a wall: the normal points from the robot's centre through the contact point
+                ox, oy = px + (px - cx), py + (py - cy)
+        nx, ny = ox - px, oy - py
+        norm = math.hypot(nx, ny)
+        if norm < 1e-9:  # the contact point is the obstacle's centre: use the robot centre -> contact direction
+            nx, ny = px - cx, py - cy
+            norm = math.hypot(nx, ny)
+        nx, ny = (nx / norm, ny / norm) if norm > 1e-9 else (math.cos(yaw), math.sin(yaw))
+        # velocity of the footprint point at the contact: v along the heading plus w x (contact - centre)
+        vpx = v * math.cos(yaw) - w * (py - cy)
+        vpy = v * math.sin(yaw) + w * (px - cx)
+        robot_toward = vpx * nx + vpy * ny if math.isfinite(v) else math.nan
+        obstacle_toward = 0.0
+        if moving:
+            # the obstacle's velocity: the one-sided difference of smaller size, so that a loop's wrap (a jump back
+            # to the first key frame) next to the contact does not read as a huge speed
+            eps = 1e-3
+            a = self._moving_at(t_hit - eps)[j]
+            c = self._moving_at(t_hit)[j]
+            b = self._moving_at(t_hit + eps)[j]
+            back, ahead = (c - a) / eps, (b - c) / eps
+            vo = back if math.hypot(back[0], back[1]) <= math.hypot(ahead[0], ahead[1]) else ahead
+            obstacle_toward = -(float(vo[0]) * nx + float(vo[1]) * ny)
+        kind = "robot" if (robot_toward > APPROACH_SPEED_MIN or not moving) else "obstacle"
+        self.collision_kind = kind
+        self.collision_info = {
+            "kind": kind,
+            "moving": bool(moving),
+            "obstacle": int(hit - self._n_static) if moving else int(hit),
+            "robot_v": v,
+            "robot_w": w,
+            "robot_toward": float(robot_toward),
+            "obstacle_toward": float(obstacle_toward),
+            "animation_time": float(t_hit),
+        }
+
+    # ------------------------------------------------------------------------------------------------
+    def _update_positions(self, t: float, out: np.ndarray) -> np.ndarray:
+        m = self._moving
+        moving_positions(float(t), m.keyframes, m.tangents, m.offsets, m.loop_s, out)
+        return out
+
+    def _moving_at(self, t: float) -> np.ndarray:
+        return self._update_positions(t, np.zeros((self._moving.count, 2)))
+
+    @property
+    def animation_time(self) -> float:
+        """The moving obstacles' animation time now, s: ``phase + time``."""
+        return self.phase + self.time
+
+    def moving_positions(self) -> np.ndarray:
+        """Centres ``(k, 2)`` of the moving obstacles now (world frame, m); ``(0, 2)`` when there are none."""
+        if not self._moving.count:
+            return np.zeros((0, 2))
+        return self._moving_at(self.animation_time)
+
+    @property
+    def moving_radii(self) -> np.ndarray:
+        """Radii ``(k,)`` of the moving obstacles, m (a copy)."""
+        return self._moving.radii.copy()
 
     # ------------------------------------------------------------------------------------------------
     @property
@@ -242,8 +453,14 @@ class Simulator:
             else:
                 h = t_end - t
             if h > 0:
-                hit = integrate(s, vc, wc, h, self._lim, self._hl, self._hw, self._cyl, self._radius, self._walls,
-                                self._contact)
+                if self._moving.count:
+                    m = self._moving
+                    hit = integrate_moving(s, vc, wc, h, self._lim, self._hl, self._hw, self._cyl, self._radius,
+                                           self._walls, self._contact, self.phase + t, m.keyframes, m.tangents,
+                                           m.offsets, m.loop_s, m.radii, self._speeds, self._mpos, self._active)
+                else:
+                    hit = integrate(s, vc, wc, h, self._lim, self._hl, self._hw, self._cyl, self._radius,
+                                    self._walls, self._contact)
                 if hit >= 0:
                     break
             if t_end >= t1:
@@ -301,9 +518,14 @@ class Simulator:
                 return xa + u * (xb - xa), ya + u * (yb - ya), qa + u * wrap_angle(qb - qa)
         return float(s[0]), float(s[1]), float(s[2])
 
-    def ranges(self) -> np.ndarray:
+    def ranges(self, moving: bool = True) -> np.ndarray:
         """Noise-free exact ranges ``(H,)`` (``inf`` = no return) from the current pose, or from the pose of
-        ``scan_latency`` ago under such dynamics; a view, reused."""
+        ``scan_latency`` ago under such dynamics; a view, reused.
+
+        Args:
+            moving: include the moving obstacles (where they were when the scan was taken); False: the static
+                world only.
+        """
         spec = self.config.scan
         px, py, pyaw = self._scan_pose()
         c, sn = math.cos(pyaw), math.sin(pyaw)
@@ -314,6 +536,10 @@ class Simulator:
             ox, oy, pyaw + spec.mount.yaw, self._cos, self._sin, spec.angle_min, self._inc,
             self._cyl, self._radius, self._walls, spec.range_min, spec.range_max, self._ranges,
         )  # fmt: skip
+        if moving and self._moving.count:
+            self._update_positions(self.animation_time - self.dynamics.scan_latency, self._mpos_scan)
+            cast_moving(ox, oy, pyaw + spec.mount.yaw, self._cos, self._sin, spec.angle_min, self._inc,
+                        self._mpos_scan, self._moving.radii, spec.range_min, spec.range_max, self._ranges)
         return self._ranges
 
     def scan(self) -> Scan:
@@ -327,14 +553,36 @@ class Simulator:
         spec = cfg.scan
         exact = self.ranges()
         noise = self._rng.standard_normal(exact.shape[0]) if cfg.scan_noise > 0 else self._zeros
+        self._last_noise = noise
+        r = np.empty_like(exact)
+        add_range_noise(exact, noise, cfg.scan_noise, spec.range_min, spec.range_max, self._no_return, r)
+        lag = self.dynamics.scan_latency
+        return Scan(ranges=r, spec=spec, stamp=self.time - lag if lag > 0 else self.time)
+
+    def static_scan(self) -> Scan:
+        """The last :meth:`scan` without the moving obstacles: the same pose, stamp and noise draws, the static
+        world only (what a map of the walls alone would show; the trial protocol gives it to the global planner
+        in a world with moving obstacles). Draws no random numbers."""
+        cfg = self.config
+        spec = cfg.scan
+        exact = self.ranges(moving=False)
+        noise = self._last_noise
+        if noise is None or noise.shape[0] != exact.shape[0]:
+            noise = self._zeros
         r = np.empty_like(exact)
         add_range_noise(exact, noise, cfg.scan_noise, spec.range_min, spec.range_max, self._no_return, r)
         lag = self.dynamics.scan_latency
         return Scan(ranges=r, spec=spec, stamp=self.time - lag if lag > 0 else self.time)
 
     def in_collision(self, pose_world: Pose2D) -> bool:
-        """Whether the footprint at ``pose_world`` overlaps an obstacle (does not change the state)."""
+        """Whether the footprint at ``pose_world`` overlaps an obstacle, the moving ones where they are now (does
+        not change the state)."""
         tmp = np.zeros(2)
+        if self._moving.count:
+            return footprint_hit_moving(
+                pose_world.x, pose_world.y, pose_world.yaw, self._hl, self._hw, self._cyl, self._radius,
+                self._walls, self.moving_positions(), self._moving.radii, tmp,
+            ) >= 0  # fmt: skip
         hit = footprint_hit(
             pose_world.x, pose_world.y, pose_world.yaw, self._hl, self._hw,
             self._cyl, self._radius, self._walls, tmp,
