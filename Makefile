@@ -15,7 +15,7 @@ APT_PKGS := build-essential python3-venv \
   libsensor-msgs-dev libgeometry-msgs-dev libnav-msgs-dev libmove-base-msgs-dev libactionlib-dev \
   python3-sensor-msgs python3-geometry-msgs python3-nav-msgs python3-move-base-msgs python3-actionlib \
   libgtest-dev googletest python3-nose catkin-lint catkin-tools \
-  python3-rostopic python3-rosnode python3-tf2-ros python3-rosgraph-msgs
+  python3-rostopic python3-rosnode python3-tf2-ros python3-rosgraph-msgs python3-visualization-msgs
 
 # Everything at the top of the repo but the build outputs and the venv goes into the workspace's package folder.
 PKG_ITEMS := $(filter-out build .venv,$(wildcard *))

@@ -7,3 +7,5 @@ beams: 720
 clock_start: 1.0       # s
 laser_x: 0.055         # m
 laser_z: 0.24          # m
+obstacles_rate: 10.0   # Hz of simulated time: the moving obstacles' MarkerArray (DynaBARN worlds)
+obstacles_topic: /lics/obstacles

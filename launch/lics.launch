@@ -11,7 +11,9 @@
   <arg name="plan_topic" default="/move_base/GlobalPlanner/plan"/>
   <arg name="use_move_base" default="false" doc="a real move_base provides the plan and the action"/>
   <arg name="planner" default="astar" doc="astar | reference | straight (our planner node, when use_move_base is false)"/>
-  <arg name="send_goal" default="false" doc="lics_node sends the BARN goal (0, 10) in odom itself"/>
+  <arg name="send_goal" default="false" doc="lics_node sends the goal (goal_x, goal_y) in odom itself"/>
+  <arg name="goal_x" default="0.0" doc="m in odom: BARN (0, 10), DynaBARN (-20, 0)"/>
+  <arg name="goal_y" default="10.0" doc="m in odom"/>
   <arg name="cmd_topic" default="" doc="override of lics_node's output topic (recording: /lics/expert_cmd)"/>
   <arg name="lics_params" default="$(find lics)/config/lics_node.yaml"/>
   <arg name="safety_params" default="$(find lics)/config/safety.yaml"/>
@@ -43,6 +45,8 @@
     <param name="use_safety" value="$(arg use_safety)"/>
     <param name="plan_topic" value="$(arg plan_topic)"/>
     <param name="send_goal" value="$(arg send_goal)"/>
+    <param name="goal_x" value="$(arg goal_x)"/>
+    <param name="goal_y" value="$(arg goal_y)"/>
     <param name="cmd_topic" value="$(arg cmd_topic)"/>
     <param name="safety_timeout" value="$(arg safety_timeout)"/>
     <param name="stamp_tolerance" value="$(arg stamp_tolerance)"/>

@@ -14,6 +14,8 @@ from lics.ros.convert import (
     ConversionError,
     action_to_twist,
     arc_points,
+    markers_to_centres,
+    obstacle_markers,
     odometry_msg,
     odometry_to_pose,
     path_from_msg,
@@ -126,3 +128,45 @@ def test_arc_points_follow_the_unicycle():
     assert np.allclose(straight, [[1.0, 2.0], [1.0, 2.5], [1.0, 3.0]])
     turn = arc_points(Pose2D(), Action(1.0, 1.0), math.pi, 5)
     assert np.allclose(turn[-1], [0.0, 2.0], atol=1e-9)  # half a circle of radius 1
+
+
+def test_obstacle_markers_are_cylinders_that_follow_the_moving_obstacles():
+    from io import BytesIO
+
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from lics.world import generate_dynabarn_world
+
+    world = generate_dynabarn_world(3, 300)
+    spawn = np.array([11.0, 0.0])
+    radii = np.array([o.radius for o in world.moving])
+    frames = []
+    for t in (0.0, 1.0):
+        centres = world.obstacle_positions(t) - spawn  # world -> odom: same axes, origin at the spawn
+        msg = obstacle_markers(centres, radii, "odom", 5.0 + t)
+        assert isinstance(msg, MarkerArray) and len(msg.markers) == len(world.moving) >= 5
+        m = msg.markers[2]
+        assert (m.type, m.action, m.id, m.ns, m.header.frame_id) == (Marker.CYLINDER, Marker.ADD, 2,
+                                                                       "moving_obstacles", "odom")
+        assert m.header.stamp.to_sec() == pytest.approx(5.0 + t)
+        assert (m.scale.x, m.scale.y, m.scale.z) == (1.0, 1.0, 1.0) and m.pose.position.z == 0.5
+        assert m.pose.orientation.w == 1.0 and m.color.a > 0
+        buf = BytesIO()
+        msg.serialize(buf)  # a valid message on the wire
+        back = MarkerArray().deserialize(buf.getvalue())
+        got, got_r = markers_to_centres(back)
+        np.testing.assert_allclose(got, centres)
+        np.testing.assert_array_equal(got_r, radii)
+        frames.append(got)
+    moved = np.hypot(*(frames[1] - frames[0]).T)
+    assert np.all(moved > 0.1), "every obstacle moves (0.49-1.95 m/s between key frames)"
+
+
+def test_obstacle_markers_reject_bad_input_and_handle_none():
+    assert obstacle_markers(np.zeros((0, 2)), np.zeros(0), "odom", 1.0).markers == []
+    with pytest.raises(ConversionError, match="expected"):
+        obstacle_markers(np.zeros((3, 2)), np.ones(2), "odom", 1.0)
+    with pytest.raises(ConversionError, match="non-finite"):
+        obstacle_markers(np.array([[np.nan, 0.0]]), np.ones(1), "odom", 1.0)
+    with pytest.raises(ConversionError, match="radii"):
+        obstacle_markers(np.zeros((1, 2)), np.zeros(1), "odom", 1.0)

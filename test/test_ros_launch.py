@@ -116,3 +116,33 @@ def test_record_joystick_launch_with_the_keyboard_in_the_simulator():
     assert params["/barn_trial/expert"] == "keyboard" and params["/barn_trial/label_topic"] == "/cmd_vel"
     # The terminal shows the driver's view; the other nodes log to files.
     assert nodes["keyboard_teleop"].output == "screen" and nodes["barn_sim"].output == "log"
+
+
+def test_barn_sim_launch_runs_dynabarn_worlds_with_their_goal():
+    nodes, params = _load("barn_sim.launch", "world_idx:=300", "worlds_dir:=/data/dynabarn", "dynabarn_phase:=3.5")
+    assert set(nodes) == {"barn_sim", "barn_trial", "global_planner", "lics_node", "safety_check"}
+    assert params["/barn_sim/worlds_dir"] == "/data/dynabarn" and params["/barn_trial/world_idx"] == 300
+    assert params["/barn_sim/dynabarn_phase"] == 3.5
+    assert (params["/lics_node/goal_x"], params["/lics_node/goal_y"]) == (-20.0, 0.0)  # (-9, 0) from the spawn (11, 0)
+    _, params = _load("barn_sim.launch", "world_idx:=359")
+    assert (params["/lics_node/goal_x"], params["/lics_node/goal_y"]) == (-20.0, 0.0)
+    for idx in ("0", "299", "360"):
+        _, params = _load("barn_sim.launch", "world_idx:=" + idx)
+        assert (params["/lics_node/goal_x"], params["/lics_node/goal_y"]) == (0.0, 10.0), idx
+    assert params["/barn_sim/obstacles_topic"] == "/lics/obstacles" and params["/barn_sim/obstacles_rate"] == 10.0
+    nodes, _ = _load("barn_sim.launch", "world_idx:=300", "stack:=false", "trial:=false")
+    assert set(nodes) == {"barn_sim"}
+
+
+def test_rviz_shows_the_moving_obstacles_and_every_rostest_is_registered():
+    import yaml
+
+    from lics.ros.sim_node import SimNodeConfig
+
+    rviz = yaml.safe_load((ROOT / "config" / "lics.rviz").read_text())
+    displays = {d["Class"]: d for d in rviz["Visualization Manager"]["Displays"]}
+    assert displays["rviz/MarkerArray"]["Marker Topic"] == SimNodeConfig().obstacles_topic
+    assert displays["rviz/MarkerArray"]["Enabled"] is True
+    cmake = (ROOT / "CMakeLists.txt").read_text()
+    for test in sorted((ROOT / "test" / "rostest").glob("*.test")):
+        assert "add_rostest(test/rostest/%s)" % test.name in cmake, test.name

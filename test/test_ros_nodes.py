@@ -16,7 +16,15 @@ from lics.ros.params import ParamError, dict_getter, load_config
 from lics.ros.planner_node import PlannerNodeConfig, build_planner
 from lics.ros.sim_node import SimNodeConfig
 from lics.ros.trial_node import TrialJudge, append_line
-from lics.ros.worlds import WorldSelectError, scene_world, select_world
+from lics.ros.worlds import (
+    WorldSelectError,
+    goal_in_odom,
+    is_dynabarn,
+    scene_world,
+    select_world,
+    world_goal,
+    world_start,
+)
 from lics.types import BARN_SCAN, STOP, Action, Observation, Path, Pose2D, Scan, ScanSpec
 from lics.world import BARN_START_WORLD
 
@@ -412,6 +420,58 @@ def test_judge_collision_and_timeout(tmp_path):
     assert out.read_text().splitlines() == [res.out_line()] * 2
 
 
+def test_judge_applies_the_dynabarn_protocol(tmp_path):
+    from lics.world import generate_dynabarn_world, write_dynabarn_folder
+    from lics.world.dynabarn import GOAL_WORLD, HARNESS_SUCCESS_SCORE, START_WORLD
+
+    write_dynabarn_folder(tmp_path, [generate_dynabarn_world(5, 304)])
+    world = select_world(str(tmp_path), 304, seed=0)
+    assert world.index == 304 and len(world.moving) >= 5
+    assert world_start(world) == START_WORLD and world_goal(world) == GOAL_WORLD
+    assert goal_in_odom(world) == (-20.0, 0.0)
+    judge = TrialJudge(world, timeout=100.0)
+    x0, y0, yaw = START_WORLD
+    t = 1.0
+    judge.on_pose(t, Pose2D(x0 - 0.05, y0, yaw))  # less than 0.1 m: the clock has not started
+    assert judge.t_start is None
+    x = x0
+    while not judge.on_pose(t, Pose2D(x, y0, yaw), Action(1.0, 0.0)):
+        x -= 0.1
+        t += 0.1
+    res = judge.result()
+    assert res.success and not res.collided and not res.timeout and res.world_idx == 304
+    assert math.hypot(x - GOAL_WORLD[0], y0 - GOAL_WORLD[1]) < 1.0 <= math.hypot(x + 0.1 - GOAL_WORLD[0], 0.0)
+    assert res.nav_metric == HARNESS_SUCCESS_SCORE == 0.125  # run.py's score for every DynaBARN success
+    assert res.optimal_time == 10.0
+    assert res.out_line().startswith("304 1 0 0 ") and res.out_line().endswith(" 0.1250")
+    # a BARN-frame goal means nothing here: passing (-2.25, 13) is not a success
+    judge = TrialJudge(world, timeout=5.0)
+    for k in range(80):
+        if judge.on_pose(1.0 + 0.1 * k, Pose2D(*BARN_START_WORLD)):
+            break
+    res = judge.result()
+    assert res.timeout and res.nav_metric == 0.0
+
+
+def test_generated_dynabarn_worlds_for_300_to_359_without_a_folder():
+    a = select_world("", 300, seed=2)
+    b = select_world("", 300, seed=2)
+    assert is_dynabarn(a) and a.index == 300 and len(a.moving) == len(b.moving) >= 5
+    assert np.array_equal(a.obstacle_positions(3.0), b.obstacle_positions(3.0))
+    assert not is_dynabarn(select_world("", 299, seed=2)) and not is_dynabarn(select_world("", 360, seed=2))
+    assert world_start(select_world("", 7, seed=2)) == tuple(BARN_START_WORLD)
+    assert goal_in_odom(select_world("", 7, seed=2)) == pytest.approx((0.0, 10.0))
+
+
+def test_sim_node_moving_obstacle_parameters():
+    cfg = load_config(SimNodeConfig, dict_getter({}))
+    assert (cfg.obstacles_topic, cfg.obstacles_rate, cfg.dynabarn_phase) == ("/lics/obstacles", 10.0, -1.0)
+    with pytest.raises(ParamError, match="obstacles_rate"):
+        load_config(SimNodeConfig, dict_getter({"obstacles_rate": 0.0}))
+    with pytest.raises(ParamError, match="dynabarn_phase"):
+        load_config(SimNodeConfig, dict_getter({"dynabarn_phase": float("nan")}))
+
+
 def test_noise_injector_is_seeded_clipped_and_statistically_right():
     a = NoiseInjector(NoiseConfig(sigma=0.25, seed=4))
     b = NoiseInjector(NoiseConfig(sigma=0.25, seed=4))
@@ -457,7 +517,8 @@ def test_sim_node_dynamics_default_gazebo_with_overrides():
     assert load_config(SimNodeConfig, dict_getter({})).resolved_dynamics() == PROFILES["gazebo"]
     assert load_config(SimNodeConfig, dict_getter({"dynamics": "ideal"})).resolved_dynamics().is_ideal
     d = load_config(SimNodeConfig, dict_getter({"dynamics_opt": "latency=0.1,tau_v=0.25"})).resolved_dynamics()
-    assert (d.name, d.latency, d.tau_v, d.tau_w) == ("gazebo+latency=0.1,tau_v=0.25", 0.1, 0.25, 0.1)
+    assert (d.name, d.latency, d.tau_v) == ("gazebo+latency=0.1,tau_v=0.25", 0.1, 0.25)
+    assert d.tau_w == PROFILES["gazebo"].tau_w  # what is not overridden stays the profile's
     for opt in ("latency=0.1 tau_v=0.25", ["latency=0.1", "tau_v=0.25"], {"latency": 0.1, "tau_v": "0.25"}):
         assert load_config(SimNodeConfig, dict_getter({"dynamics_opt": opt})).resolved_dynamics() == d, opt
     assert load_config(SimNodeConfig, dict_getter({"dynamics": "stress", "dynamics_opt": {}})).resolved_dynamics() \

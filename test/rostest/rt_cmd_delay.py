@@ -36,7 +36,8 @@ class CmdDelayTest(unittest.TestCase):
         achieved = list(relay.delays)
         self.assertGreater(len(achieved), 100, "the relay forwarded %d commands" % len(achieved))
         med = statistics.median(achieved)
-        self.assertTrue(delay - 0.005 <= med <= delay + 0.02, "relay delay median %.3f s (wanted %.3f s)" % (med, delay))
+        self.assertTrue(delay - 0.005 <= med <= delay + 0.02,
+                        "relay delay median %.3f s (wanted %.3f s)" % (med, delay))
 
         values = [m.data for _, _, m in measured.snapshot()]
         self.assertTrue(values, "nothing on /lics_node/delay")

@@ -25,6 +25,7 @@ from geometry_msgs.msg import (
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from sensor_msgs.msg import LaserScan
+from visualization_msgs.msg import Marker, MarkerArray
 
 from lics.types import Action, Path, Pose2D, Scan, ScanSpec
 
@@ -32,6 +33,8 @@ __all__ = [
     "ConversionError",
     "action_to_twist",
     "arc_points",
+    "markers_to_centres",
+    "obstacle_markers",
     "odometry_msg",
     "odometry_to_pose",
     "path_from_msg",
@@ -261,3 +264,70 @@ def arc_points(pose: Pose2D, action: Action, duration: float, samples: int = 11)
         local = np.stack([v / w * np.sin(w * ts), v / w * (1.0 - np.cos(w * ts))], axis=1)
     return pose.to_parent(local)
 
+
+
+OBSTACLE_COLOR = (0.9, 0.2, 0.1, 0.8)
+"""RGBA of the moving obstacles' markers (Gazebo/Red, as the DynaBARN world files paint them)."""
+
+
+def obstacle_markers(
+    centres: np.ndarray,
+    radii: np.ndarray,
+    frame_id: str,
+    stamp: float,
+    height: float = 1.0,
+    ns: str = "moving_obstacles",
+    color: Tuple[float, float, float, float] = OBSTACLE_COLOR,
+) -> MarkerArray:
+    """The moving obstacles as a ``visualization_msgs/MarkerArray`` of upright cylinders.
+
+    Marker ``i`` (namespace ``ns``, id ``i``) is obstacle ``i``, so each message moves the previous one's markers
+    in RViz; the cylinders stand on the ground (centre at ``height / 2``).
+
+    Args:
+        centres: ``(k, 2)`` obstacle centres in ``frame_id``, m.
+        radii: ``(k,)`` radii, m.
+        frame_id: the frame of ``centres`` (the simulator's odom frame).
+        stamp: ROS time of the positions, s.
+        height: cylinder height, m (the DynaBARN cylinders are 1 m high).
+
+    Raises:
+        ConversionError: shapes that do not match, non-finite centres, radii that are not positive.
+    """
+    pts = np.asarray(centres, dtype=np.float64)
+    r = np.asarray(radii, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or r.shape != (pts.shape[0],):
+        raise ConversionError("obstacle centres %s and radii %s: expected (k, 2) and (k,)"
+                              % (pts.shape, r.shape))
+    if not np.isfinite(pts).all():
+        raise ConversionError("obstacle centres in frame %r have non-finite values" % frame_id)
+    if not (np.isfinite(r).all() and (r > 0).all()):
+        raise ConversionError("obstacle radii must be positive and finite, got %s" % r[~(np.isfinite(r) & (r > 0))])
+    if not (math.isfinite(height) and height > 0):
+        raise ConversionError("obstacle marker height %r must be positive" % (height,))
+    out = MarkerArray()
+    t = time_from_sec(stamp)
+    for i in range(pts.shape[0]):
+        m = Marker()
+        m.header.stamp = t
+        m.header.frame_id = frame_id
+        m.ns = ns
+        m.id = i
+        m.type = Marker.CYLINDER
+        m.action = Marker.ADD
+        m.pose.position = Point(float(pts[i, 0]), float(pts[i, 1]), 0.5 * float(height))
+        m.pose.orientation = Quaternion(0.0, 0.0, 0.0, 1.0)
+        m.scale = Vector3(2.0 * float(r[i]), 2.0 * float(r[i]), float(height))
+        m.color.r, m.color.g, m.color.b, m.color.a = (float(c) for c in color)
+        out.markers.append(m)
+    return out
+
+
+def markers_to_centres(msg: MarkerArray, ns: str = "moving_obstacles") -> Tuple[np.ndarray, np.ndarray]:
+    """``(centres (k, 2), radii (k,))`` of the cylinder markers of ``ns`` in ``msg``, by id (the inverse of
+    :func:`obstacle_markers`)."""
+    ms = sorted((m for m in msg.markers if m.ns == ns and m.type == Marker.CYLINDER and m.action == Marker.ADD),
+                key=lambda m: m.id)
+    centres = np.array([[m.pose.position.x, m.pose.position.y] for m in ms], dtype=np.float64).reshape(-1, 2)
+    radii = np.array([0.5 * m.scale.x for m in ms], dtype=np.float64)
+    return centres, radii

@@ -4,6 +4,10 @@ Publishes ``/front/scan`` (sensor_msgs/LaserScan, frame ``front_laser``), ``/odo
 base_link), tf ``odom → base_link`` and the static ``base_link → front_laser``, ``/collision`` (std_msgs/Bool,
 as the BARN harness reads it), ``/clock`` (the nodes run with ``use_sim_time``), and for the trial judge the
 ground truth ``/barn_sim/ground_truth`` (nav_msgs/Odometry in the world frame) and ``/barn_sim/collision_point``.
+In a DynaBARN world (indices 300-359: moving cylinders, :mod:`lics.world.dynabarn`) the robot spawns at the
+world's own spawn and the node also publishes the moving obstacles where they are at the current simulated time,
+as a visualization_msgs/MarkerArray of cylinders in the odom frame on ``~obstacles_topic`` (``/lics/obstacles``),
+at ``~obstacles_rate`` Hz of simulated time.
 Subscribes ``/cmd_vel``. Simulated time advances at ``real_time_factor`` × wall time (> 1 is faster than real
 time) in physics ticks of ``1 / physics_rate`` s; the robot holds the last command (zero after ``cmd_timeout``,
 like the Jackal's base controller).
@@ -23,6 +27,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Dict, Optional
 
+import numpy as np
+
 from lics.types import STOP, Action, Pose2D, ScanSpec
 
 __all__ = ["BarnSimNode", "SimNodeConfig", "SimNodeError", "main"]
@@ -37,7 +43,8 @@ class SimNodeConfig:
     """Parameters of ``barn_sim`` (private namespace).
 
     Attributes:
-        worlds_dir: BARN folder to load ``world_idx`` from; empty = a generated world (``seed``).
+        worlds_dir: BARN or DynaBARN folder to load ``world_idx`` from; empty = a generated world (``seed``; a
+            DynaBARN-like world for the indices 300-359).
         world_idx: world index (label of a generated world).
         seed: generator seed, and seed of the scan noise.
         scene: a test scene (``empty``, ``wall``) instead of a world.
@@ -55,6 +62,10 @@ class SimNodeConfig:
             ``stress``).
         dynamics_opt: overrides of its values: ``"latency=0.1,tau_v=0.25"`` (commas or spaces between
             ``KEY=VALUE`` items), a list of such items, or a dict ``{latency: 0.1}``; empty: none.
+        obstacles_topic: MarkerArray of the moving obstacles (DynaBARN worlds only).
+        obstacles_rate: how often it is published, Hz of simulated time.
+        dynabarn_phase: the moving obstacles' animation time at the start, s; negative = drawn from ``seed`` (the
+            animation starts when Gazebo loads the world, so a harness trial starts at a varying phase).
     """
 
     worlds_dir: str = ""
@@ -76,9 +87,12 @@ class SimNodeConfig:
     laser_z: float = 0.24
     dynamics: str = "gazebo"
     dynamics_opt: Any = ""
+    obstacles_topic: str = "/lics/obstacles"
+    obstacles_rate: float = 10.0
+    dynabarn_phase: float = -1.0
 
     def check(self) -> SimNodeConfig:
-        for name in ("real_time_factor", "physics_rate", "scan_rate", "odom_rate", "clock_start"):
+        for name in ("real_time_factor", "physics_rate", "scan_rate", "odom_rate", "clock_start", "obstacles_rate"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0):
                 raise SimNodeError("barn_sim ~%s=%r must be a positive finite number" % (name, val))
@@ -92,6 +106,9 @@ class SimNodeConfig:
             raise SimNodeError("barn_sim ~scan_noise=%r must be >= 0" % (self.scan_noise,))
         if self.beams < 2:
             raise SimNodeError("barn_sim ~beams=%r must be >= 2" % (self.beams,))
+        if not math.isfinite(self.dynabarn_phase):
+            raise SimNodeError("barn_sim ~dynabarn_phase=%r must be a time in s (negative: drawn from ~seed)"
+                               % (self.dynabarn_phase,))
         self.resolved_dynamics()
         return self
 
@@ -175,19 +192,21 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import LaserScan
         from std_msgs.msg import Bool, String
+        from visualization_msgs.msg import MarkerArray
 
-        from lics.ros.worlds import select_world
+        from lics.ros.worlds import select_world, world_start
         from lics.sim import SimConfig, Simulator
-        from lics.world import BARN_START_WORLD
 
         self.rospy = rospy
         self.cfg = config
         self.world = select_world(config.worlds_dir, config.world_idx, config.seed, config.scene)
         self.dynamics = config.resolved_dynamics()
         sim_cfg = dataclasses.replace(SimConfig(), scan=config.scan_spec(), scan_noise=config.scan_noise,
-                                      dynamics=self.dynamics)
+                                      dynamics=self.dynamics,
+                                      dynabarn_phase=config.dynabarn_phase if config.dynabarn_phase >= 0 else None)
         self.sim = Simulator(self.world, sim_cfg, seed=config.seed)
-        self.sim.reset(Pose2D(*BARN_START_WORLD))
+        self.sim.reset(Pose2D(*world_start(self.world)))
+        self.moving_count = len(self.world.moving)
         self.cmd = STOP
         self.cmd_time = -math.inf
         self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
@@ -198,6 +217,9 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
         self.contact_pub = rospy.Publisher("/barn_sim/collision_point", PointStamped, queue_size=1, latch=True)
         self.dynamics_pub = rospy.Publisher("/barn_sim/dynamics", String, queue_size=1, latch=True)
         self.dynamics_pub.publish(String(data=json.dumps(self.dynamics.to_dict(), sort_keys=True)))
+        self.obstacles_pub = None
+        if self.moving_count:
+            self.obstacles_pub = rospy.Publisher(config.obstacles_topic, MarkerArray, queue_size=1, latch=True)
         self.tf_pub = tf2_ros.TransformBroadcaster()
         self.static_tf = tf2_ros.StaticTransformBroadcaster()
         rospy.Subscriber("/cmd_vel", Twist, self._on_cmd, queue_size=1, tcp_nodelay=True)
@@ -207,6 +229,9 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
             self.world.name, self.world.cylinders.shape[0], config.real_time_factor, config.scan_rate,
             config.physics_rate,
         )  # fmt: skip
+        if self.moving_count:
+            rospy.loginfo("barn_sim: %d moving obstacles, animation time %.2f s at the start; markers on %s",
+                          self.moving_count, self.sim.animation_time, config.obstacles_topic)
         d = self.dynamics
         rospy.loginfo(
             "barn_sim: dynamics %s: latency %g s, tau_v %g s, tau_w %g s, w_gain %g, scan_latency %g s, "
@@ -217,6 +242,13 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
     def _on_cmd(self, msg) -> None:
         self.cmd = Action(float(msg.linear.x), float(msg.angular.z))
         self.cmd_time = self.sim.time
+
+    def _publish_obstacles(self, origin: Pose2D, t: float) -> None:
+        from lics.ros.convert import obstacle_markers
+
+        # The world's axes with the origin at the spawn: the odom frame of an odometry without drift.
+        centres = self.sim.moving_positions() - np.array([origin.x, origin.y])
+        self.obstacles_pub.publish(obstacle_markers(centres, self.sim.moving_radii, self.cfg.odom_frame, t))
 
     def run(self) -> None:
         from lics.ros.convert import odometry_msg, point_stamped, scan_to_msg, time_from_sec, transform_stamped
@@ -230,6 +262,7 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
         )
         scan_due = _Every(1.0 / cfg.scan_rate, t0)
         odom_due = _Every(1.0 / cfg.odom_rate, t0)
+        obstacles_due = _Every(1.0 / cfg.obstacles_rate, t0)
         origin = sim.pose_world
         wall0 = time.monotonic()
         sim_at_wall0 = 0.0
@@ -245,6 +278,8 @@ class BarnSimNode:  # pragma: no cover - exercised by the rostests
                 truth = sim.pose_world
                 self.truth_pub.publish(odometry_msg(truth, sim.velocity, t, "world", cfg.base_frame))
                 self.collision_pub.publish(bool_cls(data=bool(sim.collided)))
+            if self.obstacles_pub is not None and obstacles_due(t):
+                self._publish_obstacles(origin, t)
             if sim.collided and not reported_collision:
                 reported_collision = True
                 p = sim.collision_point if sim.collision_point is not None else (origin.x, origin.y)

@@ -9,6 +9,12 @@ the trajectory PNG, and exits. The closing log line names the robot's dynamics t
 latched ``/barn_sim/dynamics``), and so does the recorded metadata (``extra["dynamics"]``); the result line
 itself is the harness's, unchanged.
 
+DynaBARN worlds (indices 300-359, moving obstacles) follow run.py's protocol for them: spawn (11, 0) facing the
+back wall, goal ``(-20, 0)`` in ``odom`` (the world point (-9, 0)), reached within 1 m, the 100 s clock started
+after 0.1 m of motion; the result line's ``nav_metric`` is run.py's for these worlds
+(:func:`lics.world.dynabarn.harness_nav_metric`: 0.125 for every success), and the log also gives the score with
+the intended T* of 10 s (:func:`lics.world.dynabarn.intended_nav_metric`).
+
 The judging logic is :class:`TrialJudge` (no rospy), tested with pytest.
 """
 
@@ -25,8 +31,10 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from lics.barn import GOAL_RADIUS, START_DISTANCE, TrialResult, score
+from lics.ros.worlds import goal_in_odom, is_dynabarn, world_goal, world_start
 from lics.types import STOP, Action, Pose2D
-from lics.world import BARN_GOAL_WORLD, BARN_START_WORLD, World
+from lics.world import World
+from lics.world.dynabarn import harness_nav_metric, intended_nav_metric
 
 __all__ = ["BarnTrialNode", "TrialJudge", "TrialNodeConfig", "TrialNodeError", "append_line", "main"]
 
@@ -86,16 +94,21 @@ class TrialNodeConfig:
 class TrialJudge:
     """The BARN protocol on a stream of world-frame poses (the harness's ``run.py`` loop).
 
+    The spawn, the goal and the score are the world's: BARN's, or for a DynaBARN world (indices 300-359) run.py's
+    DynaBARN ones (spawn (11, 0), goal (-9, 0), run.py's ``nav_metric`` of 0.125 for every success).
+
     Args:
-        world: the world (for T*, the index and the name).
+        world: the world (for the spawn, the goal, T*, the index and the name).
         timeout: s from the clock start (from the first pose when the robot never moves).
     """
 
     def __init__(self, world: World, timeout: float = 100.0) -> None:
         self.world = world
         self.timeout = float(timeout)
-        self.start = np.array(BARN_START_WORLD[:2])
-        self.goal = np.array(BARN_GOAL_WORLD, dtype=np.float64)
+        self.dynabarn = is_dynabarn(world)
+        self.start = np.array(world_start(world)[:2], dtype=np.float64)
+        self.goal = np.array(world_goal(world), dtype=np.float64)
+        self.goal_radius = float(world.goal_radius) if self.dynabarn else GOAL_RADIUS  # type: ignore[attr-defined]
         self.t_first: Optional[float] = None
         self.t_start: Optional[float] = None
         self.trajectory: List[Tuple[float, float, float]] = []
@@ -120,7 +133,7 @@ class TrialJudge:
         moved = math.hypot(pose_world.x - self.start[0], pose_world.y - self.start[1])
         if self.t_start is None and moved >= START_DISTANCE:
             self.t_start = t
-        if math.hypot(pose_world.x - self.goal[0], pose_world.y - self.goal[1]) < GOAL_RADIUS:
+        if math.hypot(pose_world.x - self.goal[0], pose_world.y - self.goal[1]) < self.goal_radius:
             self.success = True
             self.t_end = t
         elif t - (self.t_start if self.t_start is not None else self.t_first) >= self.timeout:
@@ -139,17 +152,22 @@ class TrialJudge:
         t_end = self.t_end if self.t_end is not None else (self.t_first or 0.0)
         t0 = self.t_start if self.t_start is not None else (self.t_first if self.t_first is not None else t_end)
         elapsed = max(0.0, t_end - t0)
-        try:
-            t_star = self.world.optimal_time() if self.world.path_cells is not None else float("nan")
-        except ValueError:
-            t_star = float("nan")
+        if self.dynabarn:  # run.py's score for these worlds; T* recorded is the intended 10 s
+            t_star = float(self.world.optimal_time())
+            nav_metric = harness_nav_metric(self.success, elapsed)
+        else:
+            try:
+                t_star = self.world.optimal_time() if self.world.path_cells is not None else float("nan")
+            except ValueError:
+                t_star = float("nan")
+            nav_metric = score(self.success, elapsed, t_star)
         return TrialResult(
             world_idx=int(self.world.index) if self.world.index is not None else -1,
             success=self.success,
             collided=self.collided and not self.success,
             timeout=not self.success and not self.collided,
             time=float(elapsed),
-            nav_metric=score(self.success, elapsed, t_star),
+            nav_metric=nav_metric,
             optimal_time=float(t_star),
             trajectory=np.array(self.trajectory, dtype=np.float64).reshape(-1, 3),
             collision_point=self.collision_point,
@@ -215,7 +233,7 @@ class BarnTrialNode:  # pragma: no cover - exercised by the rostests
 
         pose, vel = odometry_to_pose(msg)
         if not self.cfg.ground_truth_topic:  # odom keeps the world's axes, origin at the spawn
-            pose = Pose2D(pose.x + BARN_START_WORLD[0], pose.y + BARN_START_WORLD[1], pose.yaw)
+            pose = Pose2D(pose.x + self.judge.start[0], pose.y + self.judge.start[1], pose.yaw)
         self.have_pose.set()
         with self.lock:
             if self.started:
@@ -243,12 +261,12 @@ class BarnTrialNode:  # pragma: no cover - exercised by the rostests
             pass
 
     def _send_goal(self) -> None:
-        from lics.barn import goal_odom
         from lics.ros.convert import pose_stamped
 
         rospy = self.rospy
-        g = goal_odom()
-        target = pose_stamped(Pose2D(float(g[0]), float(g[1]), math.pi / 2), "odom", rospy.get_time())
+        g = goal_in_odom(self.world)  # BARN (0, 10); DynaBARN (-20, 0)
+        heading = world_start(self.world)[2] if self.judge.dynabarn else math.pi / 2
+        target = pose_stamped(Pose2D(float(g[0]), float(g[1]), heading), "odom", rospy.get_time())
         if self.cfg.use_action:
             import actionlib
             from move_base_msgs.msg import MoveBaseAction, MoveBaseGoal
@@ -346,6 +364,10 @@ def main(argv: Optional[list] = None) -> int:  # pragma: no cover - the nodes/ba
     line = result.out_line()
     rospy.loginfo("barn_trial: %s (%s, T = %.2f s, T* = %.2f s, dynamics %s)", line, result.outcome, result.time,
                   result.optimal_time, node.dynamics_name)
+    if node.judge.dynabarn:
+        rospy.loginfo("barn_trial: DynaBARN world: nav_metric %.4f is run.py's for these worlds; with T* = %.0f s "
+                      "the score is %.4f", result.nav_metric, result.optimal_time,
+                      intended_nav_metric(result.success, result.time))
     sys.stdout.write("BARN result: %s\n" % line)
     sys.stdout.flush()
     time.sleep(0.2)  # let the latched result reach its subscribers (wall time: the clock may have stopped)
