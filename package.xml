@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>lics</name>
-  <version>0.2.0</version>
+  <version>0.3.0</version>
   <description>
     LiCS (Learned-imitation on Cluttered Space): a Transformer local planner trained by behaviour cloning of the
     FSMT motion-tube expert, with a geometric safety-check nodelet, for the BARN Challenge and any Jackal-class

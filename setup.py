@@ -21,7 +21,7 @@ _PINS = {r.split("==")[0]: r for r in _requirements("requirements.txt")}
 
 setup(
     name="lics",
-    version="0.2.0",
+    version="0.3.0",
     description="LiCS: learned local planner for the BARN Challenge",
     packages=find_packages("src"),
     package_dir={"": "src"},

@@ -8,7 +8,7 @@
 #   ideal    (the robot that obeys at once)  lics; 1.2-2.0 m/s; IDEAL_TRIALS
 #   robustness  latency 0 / 0.05 / 0.1 s × tau 0 / 0.1 / 0.2 s on gazebo; the four policies; 1.4 and 2.0 m/s;
 #               GRID_TRIALS trial(s)
-#   generated   GEN_COUNT generated BARN-method worlds (seed 5000; training worlds use seed 100000), gazebo; lics, lics_release, fsmt;
+#   generated   GEN_COUNT generated BARN-method worlds (seed 5000; the network saw no generated world), gazebo; lics, lics_release, fsmt;
 #               1.4 and 2.0 m/s; 1 trial
 # then `lics report` per dynamics into build/bench/dyn/report_NAME (and, with MODEL_CARD set, the card's
 # sections results_gazebo / results_ideal / results_stress / results_envelope), and tools/robustness.py.
@@ -73,12 +73,27 @@ if want generated; then
   P $G --policy lics_release,fsmt $REL --safety off --trials 1 --dynamics gazebo --out $OUT/generated_peers
 fi
 if want report; then
-  CARD=()
-  [ -n "${MODEL_CARD:-}" ] && CARD=(--model-card "$MODEL_CARD")
-  R="lics report --no-grid --experts fsmt"
-  $R --results $OUT/gazebo_lics $OUT/gazebo_peers --dynamics gazebo --out $OUT/report_gazebo ${CARD[@]+"${CARD[@]}" --section results_gazebo}
-  $R --results $OUT/stress_lics $OUT/stress_release --dynamics stress --out $OUT/report_stress ${CARD[@]+"${CARD[@]}" --section results_stress}
-  $R --results $OUT/envelope_lics --out $OUT/report_envelope ${CARD[@]+"${CARD[@]}" --section results_envelope}
-  $R --results $OUT/ideal_lics --dynamics ideal --out $OUT/report_ideal ${CARD[@]+"${CARD[@]}" --section results_ideal}
+  # with MODEL_CARD set: each report fills its section of the card (and copies its report.json, tables.md and
+  # plots to models/results/NAME); the gazebo one also fills README.md's results_gazebo
+  R="lics report --no-grid --experts fsmt --tables table1,table3"
+  card() {  # card SECTION ASSETS [README]
+    [ -n "${MODEL_CARD:-}" ] || return 0
+    echo --model-card "$MODEL_CARD" --section "$1" --assets "$2" ${3:+--readme "$3"}
+  }
+  $R --results $OUT/gazebo_lics $OUT/gazebo_peers --dynamics gazebo --out $OUT/report_gazebo \
+     $(card results_gazebo models/results/gazebo README.md)
+  $R --results $OUT/stress_lics $OUT/stress_release --dynamics stress --out $OUT/report_stress \
+     $(card results_stress models/results/stress)
+  $R --results $OUT/envelope_lics --out $OUT/report_envelope $(card results_envelope models/results/envelope)
+  $R --results $OUT/ideal_lics --dynamics ideal --out $OUT/report_ideal $(card results_ideal models/results/ideal)
+  lics report --no-grid --experts fsmt --tables table1 --results $OUT/generated_lics $OUT/generated_peers \
+     --dynamics gazebo --out $OUT/report_generated $(card generated models/results/generated)
   python tools/robustness.py --results $OUT/grid_* --out $OUT/robustness
+  if [ -n "${MODEL_CARD:-}" ]; then
+    mkdir -p models/results/robustness && cp $OUT/robustness/robustness.* models/results/robustness/
+    python tools/robots_table.py --report ideal=models/results/ideal/report.json \
+      --report stress=models/results/stress/report.json \
+      --report "latency 0.1 s, τ 0.25 s=models/results/envelope/report.json" --readme README.md --section robots \
+      --note "Success % on test50 (reference path, 3 trials a world): \`lics\` through the safety check."
+  fi
 fi
