@@ -155,6 +155,14 @@ def test_pace_slows_by_the_clearance_ahead():
         MotionLayer(pace_turn="sideways")
 
 
+def _arc_reference(x, y, th, v, w, h):
+    """The pose after ``h`` s on the arc ``(v, w)``, in plain Python."""
+    if abs(w) < 1e-9:
+        return x + v * h * math.cos(th), y + v * h * math.sin(th), th
+    th1 = th + w * h
+    return x + v / w * (math.sin(th1) - math.sin(th)), y - v / w * (math.cos(th1) - math.cos(th)), th1
+
+
 def _braking_reference(points, par, cv, cw):
     """The braking rollout step by step in plain Python: every point against every pose, in time order."""
     x, y, th, v, w = par[:5]
@@ -173,11 +181,7 @@ def _braking_reference(points, par, cv, cw):
         fw += (tw - fw) * kw
         v += min(max(fv - v, -acc_v * dt), acc_v * dt)
         w += min(max(fw - w, -acc_w * dt), acc_w * dt)
-        if abs(w) < 1e-9:
-            x, y = x + v * dt * math.cos(th), y + v * dt * math.sin(th)
-        else:
-            th1 = th + w * dt
-            x, y, th = x + v / w * (math.sin(th1) - math.sin(th)), y - v / w * (math.cos(th1) - math.cos(th)), th1
+        x, y, th = _arc_reference(x, y, th, v, w, dt)
         t += dt
         c, s = math.cos(th), math.sin(th)
         for (px, py), ok in zip(points, live):
@@ -224,11 +228,7 @@ def _predict_reference(sent, v, w, lat, now, dyn, acc_v, acc_w):
             fw += (acting[-1][2] * dyn.w_gain - fw) * kw
         v += min(max(fv - v, -acc_v * h), acc_v * h)
         w += min(max(fw - w, -acc_w * h), acc_w * h)
-        if abs(w) < 1e-9:
-            x, y = x + v * h * math.cos(th), y + v * h * math.sin(th)
-        else:
-            th1 = th + w * h
-            x, y, th = x + v / w * (math.sin(th1) - math.sin(th)), y - v / w * (math.cos(th1) - math.cos(th)), th1
+        x, y, th = _arc_reference(x, y, th, v, w, h)
         t += h
     return x, y, th, v, w
 

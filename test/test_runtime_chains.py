@@ -61,7 +61,8 @@ def test_chains_are_named_and_refuse_contradicting_options():
 
 
 def test_build_layers_composes_in_one_order():
-    assert [layer.name for layer in build_layers("shipped")] == ["guide", "recovery"]
+    assert [layer.name for layer in build_layers("shipped")] == ["guide", "recovery", "motion"]
+    assert [layer.name for layer in build_layers("nomotion")] == ["guide", "recovery"]
     assert build_layers("paper") == []
     assert [layer.name for layer in build_layers("paper_safety")] == ["safety"]
     assert [layer.name for layer in build_layers("norecovery")] == ["guide"]

@@ -60,7 +60,14 @@ def test_every_copied_path_exists():
         src, dst = entry.split() if isinstance(entry, str) else entry
         assert dst == FORK
         assert src == "." and (ROOT / "package.xml").is_file()
-    for path in re.findall(r"%s/lics/[\w./-]+" % re.escape(FORK), _post()):
+    post = _post()
+    ignored = (ROOT / ".gitignore").read_text(encoding="utf-8").split()
+    for path in re.findall(r"%s/lics/[\w./-]+" % re.escape(FORK), post):
+        if re.search(r"test -f %s \|\|" % re.escape(path), post):
+            # data the user places before building (the harness's, not the package's): git ignores it and the
+            # build stops with a message when it is missing
+            assert path[len(FORK + "/lics/"):] in ignored, path
+            continue
         assert _in_repo(path).exists(), path
 
 

@@ -30,12 +30,13 @@ RUNTIME_TESTS = [
     "test/test_safety.py", "test/test_sim.py", "test/test_barn.py", "test/test_world.py", "test/test_astar.py",
     "test/test_fsmt.py", "test/test_dwa.py", "test/test_teleop.py", "test/test_local_goal_kernel.py",
     "test/test_blind_memory_cells.py", "test/test_scan_input_kernel.py", "test/test_motion.py",
-    "test/test_dynamics.py",
+    "test/test_dynamics.py", "test/test_lag_estimate.py", "test/test_dynabarn_sim.py", "test/test_dynabarn_plugins.py",
 ]
 ROS_RUNTIME_TESTS = ["test/test_ros_convert.py"]
 ROS_PURE_PYTHON = [
     "rospy", "rosgraph", "roslib", "rospkg", "catkin", "catkin_pkg", "genpy", "genmsg", "roscpp", "std_msgs",
-    "geometry_msgs", "nav_msgs", "sensor_msgs", "rosgraph_msgs", "actionlib_msgs", "move_base_msgs", "yaml",
+    "geometry_msgs", "nav_msgs", "sensor_msgs", "rosgraph_msgs", "actionlib_msgs", "move_base_msgs", "visualization_msgs",
+    "yaml",
     "dateutil", "pyparsing", "docutils", "defusedxml",
 ]
 WHEEL = "wheel==0.45.1"  # builds `pip install .` without build isolation (no download per run)

@@ -25,6 +25,8 @@ from typing import Deque, Optional, Tuple
 
 import numpy as np
 
+from lics.runtime.jit import kernel
+
 __all__ = ["GAINS", "LATENCIES", "TAUS", "LagEstimate", "LagEstimator", "replay_errors"]
 
 LATENCIES = (0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.125, 0.15, 0.2)
@@ -35,15 +37,7 @@ GAINS = (1.0, 1.25, 1.5, 1.75, 2.0)
 """Candidate turn gains (executed / commanded turn rate)."""
 
 
-def _kernel(fn):
-    try:
-        from numba import njit
-    except ImportError:  # pragma: no cover - the run time installs numba; plain Python is the same, slower
-        return fn
-    return njit(cache=True, nogil=True)(fn)
-
-
-@_kernel
+@kernel
 def replay_errors(cmd_t, cmd, meas_t, meas, lats, taus, gains, acc, h, out):  # pragma: no cover - compiled
     """Squared errors of replayed velocities against measured ones, for every candidate.
 

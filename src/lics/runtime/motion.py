@@ -37,6 +37,7 @@ from typing import Any, Deque, Optional, Tuple
 
 import numpy as np
 
+from lics.runtime.jit import kernel
 from lics.types import Action, Observation, Pose2D
 
 __all__ = ["SCALES", "MotionLayer", "MotionModel", "braking_hits", "cone_clearance", "predict_through"]
@@ -164,15 +165,17 @@ class MotionModel:
 SCALES = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1, 0.0)
 
 
-def _kernel(fn):
-    try:
-        from numba import njit
-    except ImportError:  # pragma: no cover - the run time installs numba; plain Python is the same, slower
-        return fn
-    return njit(cache=True, nogil=True)(fn)
+@kernel
+def _arc_step(x, y, th, v, w, h):  # pragma: no cover - compiled
+    """The pose after ``h`` s on the arc ``(v, w)`` from ``(x, y, th)`` (a straight line when ``w`` is ~0)."""
+    if abs(w) < 1e-9:
+        return x + v * h * np.cos(th), y + v * h * np.sin(th), th
+    th1 = th + w * h
+    r = v / w
+    return x + r * (np.sin(th1) - np.sin(th)), y - r * (np.cos(th1) - np.cos(th)), th1
 
 
-@_kernel
+@kernel
 def braking_hits(points, par, cv, cw):  # pragma: no cover - compiled
     """Whether the footprint touches a point while the robot drives ``(cv, cw)`` for ``par[5]`` s, then brakes.
 
@@ -219,15 +222,7 @@ def braking_hits(points, par, cv, cw):  # pragma: no cover - compiled
         fw += (tw - fw) * kw
         v += min(max(fv - v, -acc_v * dt), acc_v * dt)
         w += min(max(fw - w, -acc_w * dt), acc_w * dt)
-        if abs(w) < 1e-9:
-            x += v * dt * np.cos(th)
-            y += v * dt * np.sin(th)
-        else:
-            th1 = th + w * dt
-            r = v / w
-            x += r * (np.sin(th1) - np.sin(th))
-            y -= r * (np.cos(th1) - np.cos(th))
-            th = th1
+        x, y, th = _arc_step(x, y, th, v, w, dt)
         t += dt
         px[k] = x
         py[k] = y
@@ -261,7 +256,7 @@ def braking_hits(points, par, cv, cw):  # pragma: no cover - compiled
     return False
 
 
-@_kernel
+@kernel
 def predict_through(v, w, lat, now, recent, n, tau_v, tau_w, w_gain, acc_v, acc_w, out):  # pragma: no cover
     """The motion through the latency ``lat`` from now (:meth:`MotionModel.predict`): the commands ``recent``
     (rows stamp, v, w; the first ``n`` columns, stamps ascending) act ``lat`` after their stamps through the lags
@@ -288,15 +283,7 @@ def predict_through(v, w, lat, now, recent, n, tau_v, tau_w, w_gain, acc_v, acc_
             fw += (recent[2, j] * w_gain - fw) * kw
         v += min(max(fv - v, -dv), dv)
         w += min(max(fw - w, -dw), dw)
-        if abs(w) < 1e-9:
-            x += v * h * np.cos(th)
-            y += v * h * np.sin(th)
-        else:
-            th1 = th + w * h
-            r = v / w
-            x += r * (np.sin(th1) - np.sin(th))
-            y -= r * (np.cos(th1) - np.cos(th))
-            th = th1
+        x, y, th = _arc_step(x, y, th, v, w, h)
         t += h
     out[0] = x
     out[1] = y
@@ -305,7 +292,7 @@ def predict_through(v, w, lat, now, recent, n, tau_v, tau_w, w_gain, acc_v, acc_
     out[4] = w
 
 
-@_kernel
+@kernel
 def cone_clearance(points, cos_cone):  # pragma: no cover - compiled
     """The distance of the nearest point ``(n, 2)`` within the cone ``x >= cos_cone * |p|`` (inf: none)."""
     best = np.inf

@@ -28,6 +28,41 @@ _TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True, fastmath=False, nogil=True)
+def _cast_circle(px, py, radius, r2, cos_a, sin_a, angle_min, angle_inc, span, range_min, range_max, out):
+    """Lowers ``out`` where a beam hits the circle of centre ``(px, py)`` (laser frame) and radius ``radius``
+    (``r2`` its square) first; only the beams inside its angular extent ``atan2 ± asin(r / d)`` are visited."""
+    h = out.shape[0]
+    d2 = px * px + py * py
+    if d2 <= r2:
+        return  # origin inside the circle: no sensible return (the robot has collided)
+    d = math.sqrt(d2)
+    if d - radius > range_max:
+        return
+    half = math.asin(radius / d)
+    rel = math.atan2(py, px) - angle_min  # angle of the centre above the first beam
+    rel = rel - _TWO_PI * math.floor(rel / _TWO_PI)  # [0, 2pi)
+    for wrap in range(-1, 2):
+        lo = rel - half + wrap * _TWO_PI
+        hi = rel + half + wrap * _TWO_PI
+        if hi < 0.0 or lo > span:
+            continue
+        k0 = int(math.ceil(lo / angle_inc))
+        k1 = int(math.floor(hi / angle_inc))
+        if k0 < 0:
+            k0 = 0
+        if k1 > h - 1:
+            k1 = h - 1
+        for k in range(k0, k1 + 1):
+            b = px * cos_a[k] + py * sin_a[k]
+            perp2 = d2 - b * b
+            if perp2 > r2:
+                continue
+            t = b - math.sqrt(r2 - perp2)
+            if t >= range_min and t <= range_max and t < out[k]:
+                out[k] = t
+
+
+@njit(cache=True, fastmath=False, nogil=True)
 def cast_rays(ox, oy, heading, cos_a, sin_a, angle_min, angle_inc, cyl, radius, walls, range_min, range_max, out):
     """Exact ranges of a planar LiDAR against circles and segments.
 
@@ -57,34 +92,7 @@ def cast_rays(ox, oy, heading, cos_a, sin_a, angle_min, angle_inc, cyl, radius, 
         # centre in the laser frame
         px = ch * dx + sh * dy
         py = -sh * dx + ch * dy
-        d2 = px * px + py * py
-        if d2 <= r2:
-            continue  # origin inside the circle: no sensible return (the robot has collided)
-        d = math.sqrt(d2)
-        if d - radius > range_max:
-            continue
-        half = math.asin(radius / d)
-        rel = math.atan2(py, px) - angle_min  # angle of the centre above the first beam
-        rel = rel - _TWO_PI * math.floor(rel / _TWO_PI)  # [0, 2pi)
-        for wrap in range(-1, 2):
-            lo = rel - half + wrap * _TWO_PI
-            hi = rel + half + wrap * _TWO_PI
-            if hi < 0.0 or lo > span:
-                continue
-            k0 = int(math.ceil(lo / angle_inc))
-            k1 = int(math.floor(hi / angle_inc))
-            if k0 < 0:
-                k0 = 0
-            if k1 > h - 1:
-                k1 = h - 1
-            for k in range(k0, k1 + 1):
-                b = px * cos_a[k] + py * sin_a[k]
-                perp2 = d2 - b * b
-                if perp2 > r2:
-                    continue
-                t = b - math.sqrt(r2 - perp2)
-                if t >= range_min and t <= range_max and t < out[k]:
-                    out[k] = t
+        _cast_circle(px, py, radius, r2, cos_a, sin_a, angle_min, angle_inc, span, range_min, range_max, out)
     for j in range(walls.shape[0]):
         # segment endpoints in the laser frame
         ax = walls[j, 0] - ox
@@ -214,6 +222,53 @@ def _arc(x, y, yaw, v, w, h):
 
 
 @njit(cache=True, nogil=True)
+def _substeps(dt, phys_dt, max_move, speed, acc_v, acc_w, tau_v, tau_w):
+    """The sub-steps of ``dt``: at most ``phys_dt`` long, and short enough that nothing moving at ``speed``
+    (a bound of the footprint's points' speed, relative to the obstacles) moves more than ``max_move`` in one.
+    Returns ``(n, h, dv_max, dw_max, kv, kw)``: their count and length, the velocity change the acceleration
+    bounds allow in one, and the exact response of the first-order lags over one to a command held through it."""
+    n = int(math.ceil(dt / phys_dt))
+    n_move = int(math.ceil(speed * dt / max_move))
+    if n_move > n:
+        n = n_move
+    if n < 1:
+        n = 1
+    h = dt / n
+    kv = 1.0 if tau_v <= 0.0 else -math.expm1(-h / tau_v)
+    kw = 1.0 if tau_w <= 0.0 else -math.expm1(-h / tau_w)
+    return n, h, acc_v * h, acc_w * h, kv, kw
+
+
+@njit(cache=True, nogil=True)
+def _lag_step(fv, fw, v, w, vc, wc, tau_v, tau_w, kv, kw, dv_max, dw_max):
+    """One sub-step of the dynamics: the first-order lags ``(fv, fw)`` toward the command ``(vc, wc)`` (``kv``,
+    ``kw``: their exact response over the sub-step; a lag of 0 follows at once), then the velocities toward the
+    lags under the acceleration bounds ``dv_max``, ``dw_max`` per sub-step."""
+    if tau_v <= 0.0:
+        fv = vc
+    else:
+        fv = fv + (vc - fv) * kv
+    if tau_w <= 0.0:
+        fw = wc
+    else:
+        fw = fw + (wc - fw) * kw
+    v = v + min(max(fv - v, -dv_max), dv_max)
+    w = w + min(max(fw - w, -dw_max), dw_max)
+    return fv, fw, v, w
+
+
+@njit(cache=True, nogil=True)
+def _write_state(state, x, y, yaw, v, w, fv, fw):
+    state[0] = x
+    state[1] = y
+    state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
+    state[3] = v
+    state[4] = w
+    state[5] = fv
+    state[6] = fw
+
+
+@njit(cache=True, nogil=True)
 def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
     """Advances ``state`` = ``[x, y, yaw, v, w, fv, fw]`` by ``dt`` under command ``(vc, wc)`` with collision
     checks.
@@ -248,29 +303,9 @@ def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
         fw = wc
     vmax = max(abs(v), abs(vc), abs(fv))
     wmax = max(abs(w), abs(wc), abs(fw))
-    n = int(math.ceil(dt / phys_dt))
-    n_move = int(math.ceil((vmax + wmax * corner) * dt / max_move))
-    if n_move > n:
-        n = n_move
-    if n < 1:
-        n = 1
-    h = dt / n
-    dv_max = acc_v * h
-    dw_max = acc_w * h
-    # exact response of the first-order lag over one sub-step to a command held constant through it
-    kv = 1.0 if tau_v <= 0.0 else -math.expm1(-h / tau_v)
-    kw = 1.0 if tau_w <= 0.0 else -math.expm1(-h / tau_w)
+    n, h, dv_max, dw_max, kv, kw = _substeps(dt, phys_dt, max_move, vmax + wmax * corner, acc_v, acc_w, tau_v, tau_w)
     for _ in range(n):
-        if tau_v <= 0.0:
-            fv = vc
-        else:
-            fv = fv + (vc - fv) * kv
-        if tau_w <= 0.0:
-            fw = wc
-        else:
-            fw = fw + (wc - fw) * kw
-        v = v + min(max(fv - v, -dv_max), dv_max)
-        w = w + min(max(fw - w, -dw_max), dw_max)
+        fv, fw, v, w = _lag_step(fv, fw, v, w, vc, wc, tau_v, tau_w, kv, kw, dv_max, dw_max)
         nx, ny, nyaw = _arc(x, y, yaw, v, w, h)
         hit = footprint_hit(nx, ny, nyaw, hl, hw, cyl, radius, walls, contact)
         if hit >= 0:
@@ -289,22 +324,10 @@ def integrate(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact):
             if hit < 0:  # numerical corner case: keep the sub-step end, which did collide
                 x, y, yaw = nx, ny, nyaw
                 hit = footprint_hit(x, y, yaw, hl, hw, cyl, radius, walls, contact)
-            state[0] = x
-            state[1] = y
-            state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
-            state[3] = 0.0
-            state[4] = 0.0
-            state[5] = 0.0
-            state[6] = 0.0
+            _write_state(state, x, y, yaw, 0.0, 0.0, 0.0, 0.0)
             return hit
         x, y, yaw = nx, ny, nyaw
-    state[0] = x
-    state[1] = y
-    state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
-    state[3] = v
-    state[4] = w
-    state[5] = fv
-    state[6] = fw
+    _write_state(state, x, y, yaw, v, w, fv, fw)
     return -1
 
 
@@ -392,34 +415,29 @@ def cast_moving(ox, oy, heading, cos_a, sin_a, angle_min, angle_inc, pos, radii,
         dy = pos[i, 1] - oy
         px = ch * dx + sh * dy
         py = -sh * dx + ch * dy
-        d2 = px * px + py * py
-        if d2 <= r2:
-            continue
-        d = math.sqrt(d2)
-        if d - radius > range_max:
-            continue
-        half = math.asin(radius / d)
-        rel = math.atan2(py, px) - angle_min
-        rel = rel - _TWO_PI * math.floor(rel / _TWO_PI)
-        for wrap in range(-1, 2):
-            lo = rel - half + wrap * _TWO_PI
-            hi = rel + half + wrap * _TWO_PI
-            if hi < 0.0 or lo > span:
-                continue
-            k0 = int(math.ceil(lo / angle_inc))
-            k1 = int(math.floor(hi / angle_inc))
-            if k0 < 0:
-                k0 = 0
-            if k1 > h - 1:
-                k1 = h - 1
-            for k in range(k0, k1 + 1):
-                b = px * cos_a[k] + py * sin_a[k]
-                perp2 = d2 - b * b
-                if perp2 > r2:
-                    continue
-                t = b - math.sqrt(r2 - perp2)
-                if t >= range_min and t <= range_max and t < out[k]:
-                    out[k] = t
+        _cast_circle(px, py, radius, r2, cos_a, sin_a, angle_min, angle_inc, span, range_min, range_max, out)
+
+
+@njit(cache=True, nogil=True)
+def _circle_touches(x, y, c, s, hl, hw, corner, px, py, r, contact):
+    """Whether the circle ``(px, py, r)`` overlaps the footprint (half sizes ``hl``, ``hw``) at ``(x, y)`` with
+    heading cosine / sine ``c``, ``s`` (``corner``: its half diagonal); writes the contact point when it does."""
+    reach = corner + r
+    dx = px - x
+    dy = py - y
+    if dx > reach or dx < -reach or dy > reach or dy < -reach:
+        return False
+    lx = c * dx + s * dy
+    ly = -s * dx + c * dy
+    qx = min(max(lx, -hl), hl)
+    qy = min(max(ly, -hw), hw)
+    ex = lx - qx
+    ey = ly - qy
+    if ex * ex + ey * ey <= r * r:
+        contact[0] = x + c * qx - s * qy
+        contact[1] = y + s * qx + c * qy
+        return True
+    return False
 
 
 @njit(cache=True, nogil=True)
@@ -434,21 +452,7 @@ def footprint_hit_moving(x, y, yaw, hl, hw, cyl, radius, walls, pos, radii, cont
     corner = math.sqrt(hl * hl + hw * hw)
     base = cyl.shape[0] + walls.shape[0]
     for i in range(pos.shape[0]):
-        r = radii[i]
-        reach = corner + r
-        dx = pos[i, 0] - x
-        dy = pos[i, 1] - y
-        if dx > reach or dx < -reach or dy > reach or dy < -reach:
-            continue
-        lx = c * dx + s * dy
-        ly = -s * dx + c * dy
-        qx = min(max(lx, -hl), hl)
-        qy = min(max(ly, -hw), hw)
-        ex = lx - qx
-        ey = ly - qy
-        if ex * ex + ey * ey <= r * r:
-            contact[0] = x + c * qx - s * qy
-            contact[1] = y + s * qx + c * qy
+        if _circle_touches(x, y, c, s, hl, hw, corner, pos[i, 0], pos[i, 1], radii[i], contact):
             return base + i
     return -1
 
@@ -470,21 +474,7 @@ def _hit_active(t, x, y, yaw, hl, hw, cyl, radius, walls, keyframes, tangents, o
         px, py = moving_position(t, keyframes, tangents, offsets[i], offsets[i + 1], loop_s[i])
         pos[i, 0] = px
         pos[i, 1] = py
-        r = radii[i]
-        reach = corner + r
-        dx = px - x
-        dy = py - y
-        if dx > reach or dx < -reach or dy > reach or dy < -reach:
-            continue
-        lx = c * dx + s * dy
-        ly = -s * dx + c * dy
-        qx = min(max(lx, -hl), hl)
-        qy = min(max(ly, -hw), hw)
-        ex = lx - qx
-        ey = ly - qy
-        if ex * ex + ey * ey <= r * r:
-            contact[0] = x + c * qx - s * qy
-            contact[1] = y + s * qx + c * qy
+        if _circle_touches(x, y, c, s, hl, hw, corner, px, py, radii[i], contact):
             return base + i
     return -1
 
@@ -546,29 +536,11 @@ def integrate_moving(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact
             k += 1
             if speeds[j] > obs_speed:
                 obs_speed = speeds[j]
-    n = int(math.ceil(dt / phys_dt))
-    n_move = int(math.ceil((vmax + wmax * corner + obs_speed) * dt / max_move))
-    if n_move > n:
-        n = n_move
-    if n < 1:
-        n = 1
-    h = dt / n
-    dv_max = acc_v * h
-    dw_max = acc_w * h
-    kv = 1.0 if tau_v <= 0.0 else -math.expm1(-h / tau_v)
-    kw = 1.0 if tau_w <= 0.0 else -math.expm1(-h / tau_w)
+    n, h, dv_max, dw_max, kv, kw = _substeps(dt, phys_dt, max_move, vmax + wmax * corner + obs_speed, acc_v, acc_w,
+                                             tau_v, tau_w)
     for step in range(n):
         ts = t_anim + step * h
-        if tau_v <= 0.0:
-            fv = vc
-        else:
-            fv = fv + (vc - fv) * kv
-        if tau_w <= 0.0:
-            fw = wc
-        else:
-            fw = fw + (wc - fw) * kw
-        v = v + min(max(fv - v, -dv_max), dv_max)
-        w = w + min(max(fw - w, -dw_max), dw_max)
+        fv, fw, v, w = _lag_step(fv, fw, v, w, vc, wc, tau_v, tau_w, kv, kw, dv_max, dw_max)
         nx, ny, nyaw = _arc(x, y, yaw, v, w, h)
         hit = _hit_active(ts + h, nx, ny, nyaw, hl, hw, cyl, radius, walls, keyframes, tangents, offsets, loop_s,
                           radii, active, k, pos, contact)
@@ -596,20 +568,8 @@ def integrate_moving(state, vc, wc, dt, lim, hl, hw, cyl, radius, walls, contact
             contact[2] = v
             contact[3] = w
             contact[4] = t_hit
-            state[0] = x
-            state[1] = y
-            state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
-            state[3] = 0.0
-            state[4] = 0.0
-            state[5] = 0.0
-            state[6] = 0.0
+            _write_state(state, x, y, yaw, 0.0, 0.0, 0.0, 0.0)
             return hit
         x, y, yaw = nx, ny, nyaw
-    state[0] = x
-    state[1] = y
-    state[2] = math.atan2(math.sin(yaw), math.cos(yaw))
-    state[3] = v
-    state[4] = w
-    state[5] = fv
-    state[6] = fw
+    _write_state(state, x, y, yaw, v, w, fv, fw)
     return -1
