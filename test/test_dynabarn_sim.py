@@ -463,6 +463,8 @@ def test_the_report_counts_collision_kinds_and_the_trials_any_policy_survived():
 
 
 def test_the_picture_of_a_dynabarn_trial(tmp_path):
+    # drawing is of the training set (matplotlib), not of the run time the Python 3.8 job installs
+    pytest.importorskip("matplotlib", reason="matplotlib is not in the run-time set")
     from lics.sim.render import render_trial_png
 
     w = generate_dynabarn_world(2)

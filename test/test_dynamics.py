@@ -148,9 +148,15 @@ def test_collision_under_dynamics_still_stops_the_robot():
 
 # ------------------------------------------------------------------------------------------------ ideal
 # The network's outputs differ in their last bits between processors (onnxruntime picks its kernels by the
-# instruction set), which a closed loop carries into the trajectory's last bits: for these policies the result
-# line is compared, not the trajectory's hash.
+# instruction set) and between onnxruntime versions (the Python 3.8 job runs the floor versions), which a closed
+# loop carries into the trajectory: for these policies the outcome is compared exactly and the time within 5 %,
+# not the trajectory's hash; every other policy's line and hash are compared exactly.
 NETWORK_POLICIES = ("lics", "lics_paper")
+
+
+def _same_outcome(got: str, want: str) -> bool:
+    g, w = got.split(), want.split()
+    return g[:4] == w[:4] and abs(float(g[4]) - float(w[4])) <= 0.05 * float(w[4])
 
 
 def test_ideal_reproduces_the_lag_free_result_lines(tmp_path, monkeypatch):
@@ -169,8 +175,10 @@ def test_ideal_reproduces_the_lag_free_result_lines(tmp_path, monkeypatch):
         with contextlib.redirect_stdout(buf):
             assert main(argv) == 0
         got = json.loads(buf.getvalue().strip().splitlines()[-1])
-        assert got["line"] == case["line"], case["argv"]
-        if argv[argv.index("--policy") + 1] not in NETWORK_POLICIES:
+        if argv[argv.index("--policy") + 1] in NETWORK_POLICIES:
+            assert _same_outcome(got["line"], case["line"]), (case["argv"], got["line"], case["line"])
+        else:
+            assert got["line"] == case["line"], case["argv"]
             assert got["trajectory_sha1"] == case["trajectory_sha1"], case["argv"]
         assert got["dynamics"]["name"] == "ideal"
 

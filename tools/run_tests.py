@@ -35,9 +35,8 @@ RUNTIME_TESTS = [
 ROS_RUNTIME_TESTS = ["test/test_ros_convert.py"]
 ROS_PURE_PYTHON = [
     "rospy", "rosgraph", "roslib", "rospkg", "catkin", "catkin_pkg", "genpy", "genmsg", "roscpp", "std_msgs",
-    "geometry_msgs", "nav_msgs", "sensor_msgs", "rosgraph_msgs", "actionlib_msgs", "move_base_msgs", "visualization_msgs",
-    "yaml",
-    "dateutil", "pyparsing", "docutils", "defusedxml",
+    "geometry_msgs", "nav_msgs", "sensor_msgs", "rosgraph_msgs", "actionlib_msgs", "move_base_msgs",
+    "visualization_msgs", "yaml", "dateutil", "pyparsing", "docutils", "defusedxml",
 ]
 WHEEL = "wheel==0.45.1"  # builds `pip install .` without build isolation (no download per run)
 
