@@ -31,6 +31,7 @@ RUNTIME_TESTS = [
     "test/test_fsmt.py", "test/test_dwa.py", "test/test_teleop.py", "test/test_local_goal_kernel.py",
     "test/test_blind_memory_cells.py", "test/test_scan_input_kernel.py", "test/test_motion.py",
     "test/test_dynamics.py", "test/test_lag_estimate.py", "test/test_dynabarn_sim.py", "test/test_dynabarn_plugins.py",
+    "test/test_tracker.py", "test/test_spacetime.py",
 ]
 ROS_RUNTIME_TESTS = ["test/test_ros_convert.py"]
 ROS_PURE_PYTHON = [

@@ -80,6 +80,8 @@ _REGISTRY: Dict[str, str] = {
     "lics_paper": "lics.runtime.chains:make_lics_paper",  # the network alone (the paper's configuration)
     "lics_paper_safety": "lics.runtime.chains:make_lics_paper_safety",  # + the paper's safety check, no steering
     "lics_release": "lics.learning.release:make_release",  # the authors' released weights, their run-time rules
+    "st": "lics.experts.spacetime:make_spacetime",  # space-time sampling over tracked moving obstacles
+    "lics_dyn": "lics.runtime.dynamic:make_lics_dyn",  # lics, and st while a moving obstacle threatens the robot
 }
 
 
