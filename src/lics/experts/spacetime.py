@@ -40,13 +40,9 @@ import numpy as np
 
 from lics.geometry import local_goal
 from lics.logutil import ThrottledLogger
+from lics.runtime.jit import kernel
 from lics.runtime.tracker import ObstacleTracker, TrackerConfig
 from lics.types import STOP, Action, Observation
-
-try:
-    import numba
-except ImportError:  # pragma: no cover
-    numba = None
 
 __all__ = ["SpaceTimeConfig", "SpaceTimeError", "SpaceTimePlanner", "make_spacetime"]
 
@@ -152,7 +148,7 @@ def _box_distance_py(dx, dy, c, s, hl, hw):
     return math.sqrt(lx * lx + ly * ly)
 
 
-_box_distance = numba.njit(cache=True, nogil=True)(_box_distance_py) if numba is not None else _box_distance_py
+_box_distance = kernel(_box_distance_py)
 
 
 def _rollout_kernel(vc, wc, v0, w0, lat, steps, dt, tau_v, tau_w, acc_v, acc_w, w_gain, px, py, hl, hw,
@@ -228,7 +224,7 @@ def _rollout_kernel(vc, wc, v0, w0, lat, steps, dt, tau_v, tau_w, acc_v, acc_w, 
         out[i, 6] = hard
 
 
-_rollout = numba.njit(cache=True, nogil=True)(_rollout_kernel) if numba is not None else _rollout_kernel
+_rollout = kernel(_rollout_kernel)
 
 
 class SpaceTimePlanner:
