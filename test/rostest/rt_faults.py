@@ -137,7 +137,14 @@ class FaultSuite(unittest.TestCase):
         self._sleep_ros(1.0)
         self.t_first = time.monotonic()
         failures: List[str] = []
+        previous = None
         for fault in SEQUENCE:
+            if previous in ("kill_lics_node", "kill_safety"):
+                # a respawned node answers its first scans while it warms up (imports, kernels from the cache):
+                # the next fault is timed against a node that has driven a second since
+                self._wait_driving()
+                self._sleep_ros(1.0)
+            previous = fault
             if fault == "kill_safety":
                 row = self._kill_safety()
             elif fault == "kill_lics_node":
