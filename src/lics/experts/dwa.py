@@ -212,8 +212,10 @@ MOVE_BASE: Dict[str, Any] = {
 PROFILES: Dict[str, Dict[str, Any]] = {"lics": {}, "move_base": MOVE_BASE}
 
 
-def _wavefront_kernel(obstacle, seeds, nx, ny):  # pragma: no cover - compiled
-    """MapGrid distances (cells, 4-connected) from the seed cells through non-obstacle cells; -1 unreachable."""
+def _wavefront_kernel(blocked, seeds, nx, ny, seed_blocked):  # pragma: no cover - compiled
+    """Grid distances (cells, 4-connected, +1 a cell) from the seed cells, never entering a blocked cell; -1 =
+    unreachable or blocked. ``seed_blocked``: a seed in a blocked cell is 0 and spreads (base_local_planner's
+    MapGrid, whose seeds count whatever their cost); otherwise it is dropped."""
     n = nx * ny
     dist = np.full(n, -1, dtype=np.int64)
     queue = np.empty(n, dtype=np.int64)
@@ -221,7 +223,7 @@ def _wavefront_kernel(obstacle, seeds, nx, ny):  # pragma: no cover - compiled
     tail = 0
     for k in range(seeds.shape[0]):
         s = seeds[k]
-        if dist[s] < 0 and not obstacle[s]:
+        if dist[s] < 0 and (seed_blocked or not blocked[s]):
             dist[s] = 0
             queue[tail] = s
             tail += 1
@@ -237,7 +239,7 @@ def _wavefront_kernel(obstacle, seeds, nx, ny):  # pragma: no cover - compiled
             if x < 0 or y < 0 or x >= nx or y >= ny:
                 continue
             nb = y * nx + x
-            if dist[nb] >= 0 or obstacle[nb]:
+            if dist[nb] >= 0 or blocked[nb]:
                 continue
             dist[nb] = d
             queue[tail] = nb
@@ -301,45 +303,6 @@ def _score_kernel(vx, vth, steps, dt, cost, n, half, res, ox, oy, path, goal, us
             total += pdist * pd + gdist * gd
         out[i] = total
     return out
-
-
-def _mapgrid_kernel(blocked, seeds, nx, ny):  # pragma: no cover - compiled
-    """base_local_planner's MapGrid: seeds are 0 whatever their cost, the wavefront (4-connected, +1 a cell)
-    does not enter blocked cells; -1 = unreachable or blocked."""
-    n = nx * ny
-    dist = np.full(n, -1, dtype=np.int64)
-    mark = np.zeros(n, dtype=np.uint8)
-    queue = np.empty(n, dtype=np.int64)
-    head = 0
-    tail = 0
-    for k in range(seeds.shape[0]):
-        s = seeds[k]
-        if mark[s] == 0:
-            mark[s] = 1
-            dist[s] = 0
-            queue[tail] = s
-            tail += 1
-    while head < tail:
-        cur = queue[head]
-        head += 1
-        cx = cur % nx
-        cy = cur // nx
-        d = dist[cur] + 1
-        for j in range(4):
-            x = cx + (1 if j == 0 else -1 if j == 1 else 0)
-            y = cy + (1 if j == 2 else -1 if j == 3 else 0)
-            if x < 0 or y < 0 or x >= nx or y >= ny:
-                continue
-            nb = y * nx + x
-            if mark[nb]:
-                continue
-            mark[nb] = 1
-            if blocked[nb]:
-                continue
-            dist[nb] = d
-            queue[tail] = nb
-            tail += 1
-    return dist
 
 
 def _mb_rollout_kernel(
@@ -430,12 +393,10 @@ def _mb_rollout_kernel(
 if numba is not None:
     _wavefront = numba.njit(cache=True, nogil=True)(_wavefront_kernel)
     _score_compiled = numba.njit(cache=True, nogil=True)(_score_kernel)
-    _mapgrid = numba.njit(cache=True, nogil=True)(_mapgrid_kernel)
     _mb_rollout = numba.njit(cache=True, nogil=True)(_mb_rollout_kernel)
 else:  # pragma: no cover
     _wavefront = _wavefront_kernel
     _score_compiled = _score_kernel
-    _mapgrid = _mapgrid_kernel
     _mb_rollout = _mb_rollout_kernel
 
 
@@ -564,8 +525,8 @@ class DwaPlanner:
             return None
         # The local goal: the last plan point in the map, moved back along the plan out of any obstacle.
         goal_cell = flat[int(free[-1])]
-        path = _wavefront(obstacle, np.ascontiguousarray(flat), self._n, self._n)
-        goal = _wavefront(obstacle, np.array([goal_cell], dtype=np.int64), self._n, self._n)
+        path = _wavefront(obstacle, np.ascontiguousarray(flat), self._n, self._n, False)
+        goal = _wavefront(obstacle, np.array([goal_cell], dtype=np.int64), self._n, self._n, False)
         return path.reshape(self._n, self._n), goal.reshape(self._n, self._n)
 
     # ------------------------------------------------------------------ rollouts
@@ -795,8 +756,8 @@ class DwaPlanner:
         cells = ij[start:stop]
         flat = np.ascontiguousarray(cells[:, 1] * self._n + cells[:, 0])
         blocked = (cost >= INSCRIBED).reshape(-1)
-        path = _mapgrid(blocked & ~self._within, flat, self._n, self._n)
-        goal = _mapgrid(blocked, flat[-1:].copy(), self._n, self._n)
+        path = _wavefront(blocked & ~self._within, flat, self._n, self._n, True)
+        goal = _wavefront(blocked, flat[-1:].copy(), self._n, self._n, True)
         return path.reshape(self._n, self._n), goal.reshape(self._n, self._n)
 
     def _rollouts(self, vx, vth, v0, w0, cost, maps):
