@@ -390,12 +390,8 @@ def run_trial(
     end = sim.time
     elapsed = end - (start_time if start_time is not None else 0.0)
     timeout = (not success) and (not sim.collided)
-    if dyna:
-        nav = _dynabarn.intended_nav_metric(success, elapsed)
-        harness_nav = _dynabarn.harness_nav_metric(success, elapsed)
-    else:
-        nav = score(success, elapsed, t_star)
-        harness_nav = nav
+    nav = score(success, elapsed, t_star)  # a DynaBARN world's t_star is the intended one
+    harness_nav = _dynabarn.harness_nav_metric(success, elapsed) if dyna else nav
     return TrialResult(
         world_idx=int(world.index) if world.index is not None else -1,
         success=success,

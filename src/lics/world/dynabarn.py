@@ -141,10 +141,11 @@ def harness_nav_metric(success: bool, time: float) -> float:
 
 
 def intended_nav_metric(success: bool, time: float) -> float:
-    """The score with the intended T* (:data:`OPTIMAL_TIME`, 10 s): ``1[success] · T* / clip(T, 2T*, 8T*)``."""
-    if not success:
-        return 0.0
-    return float(OPTIMAL_TIME / np.clip(float(time), 2.0 * OPTIMAL_TIME, 8.0 * OPTIMAL_TIME))
+    """The score with the intended T* (:data:`OPTIMAL_TIME`, 10 s): BARN's ``1[success] · T* / clip(T, 2T*, 8T*)``
+    (:func:`lics.barn.score`)."""
+    from lics.barn import score  # lics.barn builds on lics.world: imported when called
+
+    return score(success, float(time), OPTIMAL_TIME)
 
 
 # ----------------------------------------------------------------------------------------------------------
