@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 from typing import Dict, List, Tuple
 
@@ -57,16 +56,16 @@ def main(argv=None) -> int:
     if not a.readme:
         print(body)
         return 0
+    from lics.fileutil import atomic_write_text
+    from lics.report.card import MARKER_BEGIN, replace_section
+
     with open(a.readme, encoding="utf-8") as f:
         text = f.read()
-    pat = re.compile(r"(<!-- BEGIN %s -->\n).*?(<!-- END %s -->)" % (re.escape(a.section), re.escape(a.section)), re.S)
-    if not pat.search(text):
+    if MARKER_BEGIN % a.section not in text:
         print("%s has no <!-- BEGIN %s --> ... <!-- END %s --> markers; nothing written" % (a.readme, a.section,
               a.section), file=sys.stderr)
         return 1
-    text = pat.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
-    with open(a.readme, "w", encoding="utf-8") as f:
-        f.write(text)
+    atomic_write_text(a.readme, replace_section(text, a.section, body))
     print("wrote %s (section %s)" % (a.readme, a.section))
     return 0
 
